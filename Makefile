@@ -1,0 +1,28 @@
+PY = $(VENV)/bin/python
+VENV ?= .venv
+STAMP = $(VENV)/.installed
+# Checked gotcha (TRACKING_NOTES): a batched MJX rollout on CPU can deadlock
+# at batch >= 128 with XLA's concurrency-optimised scheduler.
+export XLA_FLAGS ?= --xla_cpu_enable_concurrency_optimized_scheduler=false
+export MUJOCO_GL ?= egl
+
+.PHONY: install test lint bank
+
+# A fresh machine needs nothing but Python 3.11+: every target that runs
+# code installs the virtual environment first.
+$(STAMP): pyproject.toml
+	python3 -m venv $(VENV)
+	$(VENV)/bin/pip install -q --upgrade pip
+	$(VENV)/bin/pip install -q -e ".[video,dev]"
+	touch $(STAMP)
+
+install: $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest tests
+
+lint: $(STAMP)
+	$(PY) -m ruff check mjxmocap tests experiments
+
+bank: $(STAMP)
+	$(PY) -m mjxmocap.motion.build
