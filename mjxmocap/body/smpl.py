@@ -114,6 +114,11 @@ _WHITELIST = {
     ("copyreg", "_reconstructor"): _safe_reconstructor,
     ("__builtin__", "object"): object,
     ("builtins", "object"): object,
+    # chumpy's pickled state holds a set (_dirty_vars).
+    ("__builtin__", "set"): set,
+    ("builtins", "set"): set,
+    ("__builtin__", "frozenset"): frozenset,
+    ("builtins", "frozenset"): frozenset,
     ("_codecs", "encode"): _safe_codecs_encode,
     **{(m, n): c for m in _SPARSE_MODULES for n, c in _SPARSE.items()},
 }

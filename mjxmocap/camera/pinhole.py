@@ -78,9 +78,10 @@ def camera_from_fov(width: int, height: int, fov_deg: float = DEFAULT_HFOV_DEG, 
     """Default guess for an uncalibrated camera.
 
     Horizontal field of view ``fov_deg`` (55 deg by default), square pixels,
-    principal point at the image centre (w / 2, h / 2, as Sports2D's default
-    calibration), no distortion; camera at the world origin unless R, t are
-    given.
+    principal point (w / 2, h / 2) as in Sports2D's default calibration (half
+    a pixel from the exact centre (w - 1) / 2 under the pixel-centre
+    convention above; negligible), no distortion; camera at the world origin
+    unless R, t are given.
     """
     if not (0.0 < fov_deg < 180.0):
         raise ValueError(f"fov_deg must be in (0, 180), got {fov_deg}")
@@ -265,9 +266,7 @@ def cliff_bbox_info(center: jax.Array, size: jax.Array, cam: Camera) -> jax.Arra
     Plain ratios to the focal length, without CLIFF's extra affine rescaling
     (x 2.8, (b - 0.24 f) / 0.06 f); a network can learn that.
     """
-    return jnp.stack(
-        [(center[..., 0] - cam.cx) / cam.fx, (center[..., 1] - cam.cy) / cam.fy, size / cam.fx], -1
-    )
+    return jnp.stack([(center[..., 0] - cam.cx) / cam.fx, (center[..., 1] - cam.cy) / cam.fy, size / cam.fx], -1)
 
 
 def normalize_keypoints(kp2d: jax.Array, center: jax.Array, size: jax.Array) -> jax.Array:

@@ -199,9 +199,7 @@ def foot_height_error(pred: jax.Array, gt: jax.Array, mask=None, foot_joints: Se
     return MM * _wmean(e, _weights(mask, pred.shape[:-2]))
 
 
-def tracking_success(
-    sim: jax.Array, ref: jax.Array, threshold: float = 0.5, mask=None
-) -> tuple[jax.Array, jax.Array]:
+def tracking_success(sim: jax.Array, ref: jax.Array, threshold: float = 0.5, mask=None) -> tuple[jax.Array, jax.Array]:
     """UHC / PHC success: fails at the first frame whose mean body distance > threshold (m).
 
     Args:
