@@ -1,0 +1,242 @@
+"""Tracking environment: an MJX humanoid follows reference clips (Brax Env API).
+
+``reset(rng) -> State`` starts at a random frame of a random clip (reference
+state initialisation); ``step(state, action) -> State`` sets PD targets =
+(noisy) reference pose of the next frame + the policy's residual, runs
+``substeps`` MJX steps (control at ``control_hz``), then scores the new state
+against the *clean* reference. Observations are in the root's heading frame.
+No non-physical helper forces exist in this env.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax.envs import base as brax_base
+from ml_collections import ConfigDict
+from mujoco import mjx
+
+from mjxmocap.body import humanoid as hu
+from mjxmocap.body import kinematics as kin
+from mjxmocap.body import rotations as rot
+from mjxmocap.body import skeleton as sk
+from mjxmocap.physics import noise as noise_lib
+from mjxmocap.physics.reference import Reference
+
+
+def default_config() -> ConfigDict:
+    c = ConfigDict()
+    c.humanoid = hu.default_config()
+    c.control_hz = 30.0
+    # PD target = reference hinge angle + action_scale * a, a in [-1, 1].
+    c.action_scale = 0.5  # a is clipped to [-1, 1]
+    c.ref_lookahead = 2  # reference frames t+1 .. t+k in the observation
+    c.termination_distance = 0.25  # m, any body (PHC training rule)
+    c.init_hinge_noise = 0.02  # rad on the reference state at reset
+    # Reward = sum_i w_i exp(-k_i err_i) - penalties. PHC's weights: positions
+    # dominate (what a viewer sees and what the 2D loss reads), rotations keep
+    # limb twist right, velocities damp jitter. err_pos is the mean squared
+    # body distance (m^2), so exp(-100 err) = 0.37 at 10 cm average error.
+    c.reward = ConfigDict()
+    c.reward.w_pos, c.reward.k_pos = 0.5, 100.0
+    c.reward.w_rot, c.reward.k_rot = 0.3, 10.0
+    c.reward.w_vel, c.reward.k_vel = 0.1, 0.1
+    c.reward.w_angvel, c.reward.k_angvel = 0.1, 0.1
+    # Power penalty (ProtoMotions' 1e-5 / W): discourages shaking without
+    # forbidding the bursts a jump needs.
+    c.reward.w_power = 1e-5
+    c.noise = noise_lib.default_noise_config()
+    return c.lock()
+
+
+def _heading_inv(rmat: jax.Array) -> jax.Array:
+    """Rotation [3, 3] that removes the yaw of the root's forward (+x) axis."""
+    yaw = rot.heading_angle(rmat)
+    c, s = jnp.cos(yaw), jnp.sin(yaw)
+    z, o = jnp.zeros_like(c), jnp.ones_like(c)
+    return jnp.stack([jnp.stack([c, s, z]), jnp.stack([-s, c, z]), jnp.stack([z, z, o])])
+
+
+def _rot_angle(r: jax.Array) -> jax.Array:
+    """Angle of rotation matrices [..., 3, 3]."""
+    tr = r[..., 0, 0] + r[..., 1, 1] + r[..., 2, 2]
+    return jnp.arccos(jnp.clip((tr - 1.0) * 0.5, -1.0 + 1e-6, 1.0 - 1e-6))
+
+
+def tracking_reward(w: ConfigDict, fps: float, pos0, rot0, pos1, rot1, ref_pos, ref_rot, ref_vel, ref_angvel, power):
+    """PHC-style reward of one control step.
+
+    pos/rot 0 and 1: simulated bodies [24, 3] / [24, 3, 3] before and after
+    the step; ref_*: the clean reference after the step (velocities over the
+    step). Returns (reward, per-term dict, per-body distance [24]). Perfect
+    tracking with zero power scores w_pos + w_rot + w_vel + w_angvel.
+    """
+    dp = pos1 - ref_pos
+    dist = jnp.linalg.norm(dp, axis=-1)
+    err_pos = jnp.mean(jnp.sum(dp**2, -1))
+    err_rot = jnp.mean(_rot_angle(jnp.einsum("bji,bjk->bik", rot1, ref_rot)) ** 2)
+    vel = (pos1 - pos0) * fps
+    err_vel = jnp.mean(jnp.sum((vel - ref_vel) ** 2, -1))
+    angvel = rot.matrix_to_axis_angle(jnp.einsum("bij,bkj->bik", rot1, rot0)) * fps
+    err_angvel = jnp.mean(jnp.sum((angvel - ref_angvel) ** 2, -1))
+    terms = {
+        "r_pos": w.w_pos * jnp.exp(-w.k_pos * err_pos),
+        "r_rot": w.w_rot * jnp.exp(-w.k_rot * err_rot),
+        "r_vel": w.w_vel * jnp.exp(-w.k_vel * err_vel),
+        "r_angvel": w.w_angvel * jnp.exp(-w.k_angvel * err_angvel),
+    }
+    return sum(terms.values()) - w.w_power * power, terms, dist
+
+
+class TrackingEnv(brax_base.Env):
+    """Follow clips of a :class:`Reference` with the generated humanoid."""
+
+    def __init__(self, reference: Reference, config: ConfigDict | None = None, spec: hu.HumanoidSpec | None = None):
+        self.cfg = config or default_config()
+        self.spec = spec or hu.build(self.cfg.humanoid)
+        self.ref = reference
+        self._mx = mjx.put_model(self.spec.model)
+        sim_hz = float(self.cfg.humanoid.sim_hz)
+        self._substeps = int(round(sim_hz / self.cfg.control_hz))
+        if abs(self._substeps * self.cfg.control_hz - sim_hz) > 1e-6:
+            raise ValueError(f"sim_hz ({sim_hz}) must be a multiple of control_hz ({self.cfg.control_hz})")
+        if abs(reference.fps - self.cfg.control_hz) > 1e-6:
+            raise ValueError(f"reference fps {reference.fps} must equal control_hz {self.cfg.control_hz}")
+        # Names were resolved to ids once in HumanoidSpec; here only static arrays.
+        s = self.spec
+        self._body = np.asarray(s.body_ids)
+        self._hinge_q = np.asarray(s.hinge_qpos_adr).reshape(-1)
+        self._hinge_d = np.asarray(s.hinge_dof_adr).reshape(-1)
+        act = np.asarray(s.actuator_ids).reshape(-1)
+        # ctrl[act[i]] drives hinge i; inverse map for power.
+        self._act_of_hinge = act
+        self._dof_of_act = np.zeros(s.model.nu, np.int32)
+        self._dof_of_act[act] = self._hinge_d
+        rng = np.asarray(s.hinge_range).reshape(-1, 2)
+        self._lo, self._hi = jnp.asarray(rng[:, 0]), jnp.asarray(rng[:, 1])
+        self._offsets = jnp.asarray(sk.scaled_offsets(s.shape), jnp.float32)
+        self._obs_size = int(self._observe_dummy())
+
+    # -- Brax Env API ---------------------------------------------------------
+    @property
+    def observation_size(self) -> int:
+        return self._obs_size
+
+    @property
+    def action_size(self) -> int:
+        return hu.NUM_HINGES
+
+    @property
+    def backend(self) -> str:
+        return "mjx"
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.cfg.control_hz
+
+    def reset(self, rng: jax.Array) -> brax_base.State:
+        k_frame, k_init, k_noise, k_next = jax.random.split(rng, 4)
+        ref = self.ref
+        # Uniform over frames; frames too close to a clip's end move back so
+        # that at least two transitions remain.
+        f = jax.random.randint(k_frame, (), 0, ref.num_frames)
+        c = ref.clip_of_frame[f]
+        start, length = ref.clip_start[c], ref.clip_len[c]
+        f = start + jnp.minimum(f - start, length - 3)
+        qpos = ref.qpos[f].at[self._hinge_q].add(
+            self.cfg.init_hinge_noise * jax.random.normal(k_init, (self._hinge_q.shape[0],))
+        )
+        data = mjx.make_data(self._mx).replace(qpos=qpos, qvel=ref.qvel[f])
+        data = mjx.forward(self._mx, data)
+        info = {
+            "frame": f.astype(jnp.int32),
+            "clip": c.astype(jnp.int32),
+            "noise_key": k_noise,
+            "noise_params": noise_lib.episode_params(self.cfg.noise, k_noise),
+            "rng": k_next,
+        }
+        obs = self._observe(data, info)
+        zero = jnp.zeros((), jnp.float32)
+        metrics = {"r_pos": zero, "r_rot": zero, "r_vel": zero, "r_angvel": zero, "power": zero,
+                   "mean_err": zero, "max_err": zero}  # fmt: skip
+        return brax_base.State(data, obs, zero, zero, metrics, info)
+
+    def step(self, state: brax_base.State, action: jax.Array) -> brax_base.State:
+        info = state.info
+        f = info["frame"]
+        c = info["clip"]
+        end = self.ref.clip_start[c] + self.ref.clip_len[c] - 1
+        f_next = jnp.minimum(f + 1, end)
+        target_q = self._noisy_qpos(info, f_next)
+        action = jnp.clip(action, -1.0, 1.0)
+        target = jnp.clip(target_q[self._hinge_q] + self.cfg.action_scale * action, self._lo, self._hi)
+        ctrl = jnp.zeros(self.spec.model.nu).at[self._act_of_hinge].set(target)
+        d0 = state.pipeline_state
+        d = d0.replace(ctrl=ctrl)
+        d = jax.lax.fori_loop(0, self._substeps, lambda _, x: mjx.step(self._mx, x), d)
+
+        r = self.ref
+        power = jnp.sum(jnp.abs(d.actuator_force * d.qvel[self._dof_of_act]))
+        reward, terms, dist = tracking_reward(
+            self.cfg.reward, self.cfg.control_hz, d0.xpos[self._body], d0.xmat[self._body], d.xpos[self._body],
+            d.xmat[self._body], r.body_pos[f_next], r.body_rot[f_next], r.body_vel[f], r.body_angvel[f], power,
+        )  # fmt: skip
+        bad = jnp.logical_not(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
+        fell = jnp.max(dist) > self.cfg.termination_distance
+        done = (bad | fell | (f_next >= end)).astype(jnp.float32)
+        # A NaN state must not poison the batch: keep the old one, score 0.
+        d = jax.tree.map(lambda a, b: jnp.where(bad, a, b), d0, d)
+        reward = jnp.where(bad, 0.0, reward).astype(jnp.float32)
+        info = {**info, "frame": f_next.astype(jnp.int32)}
+        obs = self._observe(d, info)
+        metrics = {**terms, "power": power, "mean_err": jnp.mean(dist), "max_err": jnp.max(dist)}
+        metrics = {**state.metrics, **{k: jnp.where(bad, 0.0, v).astype(jnp.float32) for k, v in metrics.items()}}
+        return state.replace(pipeline_state=d, obs=obs, reward=reward, done=done, metrics=metrics, info=info)
+
+    # -- internals --------------------------------------------------------------
+    def _noisy_qpos(self, info, frame):
+        in_clip = frame - self.ref.clip_start[info["clip"]]
+        return noise_lib.corrupt_qpos(self.cfg.noise, info["noise_key"], info["noise_params"], self.ref.qpos[frame],
+                                      in_clip, self._hinge_q, self.ref.fps)  # fmt: skip
+
+    def _ref_bodies(self, qpos):
+        rm, root = hu.pose_from_qpos(self.spec, qpos)
+        return kin.forward_kinematics(rm, root, self._offsets)
+
+    def _observe(self, d, info) -> jax.Array:
+        pos = d.xpos[self._body]
+        rmat = d.xmat[self._body]
+        root = pos[0]
+        hinv = _heading_inv(rmat[0])
+        local = lambda v: v @ hinv.T  # noqa: E731
+        parts = [
+            root[2:3],
+            local(pos - root).reshape(-1),
+            rot.matrix_to_rot6d(hinv @ rmat).reshape(-1),
+            local(d.qvel[0:3]),
+            d.qvel[3:6],
+            d.qvel[self._hinge_d] * 0.1,
+            d.qpos[self._hinge_q],
+        ]
+        c = info["clip"]
+        end = self.ref.clip_start[c] + self.ref.clip_len[c] - 1
+        for k in range(1, self.cfg.ref_lookahead + 1):
+            fk = jnp.minimum(info["frame"] + k, end)
+            q = self._noisy_qpos(info, fk)
+            rpos, rrot = self._ref_bodies(q)
+            parts += [
+                local(rpos - pos).reshape(-1),
+                local(rpos - root).reshape(-1),
+                rot.matrix_to_rot6d(jnp.einsum("bji,bjk->bik", rmat, rrot)).reshape(-1),
+                q[self._hinge_q] - d.qpos[self._hinge_q],
+                rpos[0, 2:3],
+            ]
+        return jnp.concatenate(parts).astype(jnp.float32)
+
+    def _observe_dummy(self) -> int:
+        d = jax.eval_shape(lambda: mjx.forward(self._mx, mjx.make_data(self._mx)))
+        info = {"frame": jnp.zeros((), jnp.int32), "clip": jnp.zeros((), jnp.int32),
+                "noise_key": jax.random.PRNGKey(0), "noise_params": jnp.zeros(10)}  # fmt: skip
+        out = jax.eval_shape(lambda dd: self._observe(dd, info), d)
+        return out.shape[0]

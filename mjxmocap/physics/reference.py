@@ -1,0 +1,107 @@
+"""Reference motions prepared for tracking: everything the env reads per frame.
+
+A :class:`Reference` concatenates clips along the frame axis (no padding):
+per frame the MuJoCo qpos / qvel of the reference pose, global body
+positions / rotations (FK of our skeleton = MuJoCo xpos / xmat, tested) and
+finite-difference body velocities; per clip its start and length. Built once
+on the host with numpy/JAX, then used inside jitted env steps by index.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from mjxmocap.body import humanoid as hu
+from mjxmocap.body import kinematics as kin
+from mjxmocap.body import rotations as rot
+from mjxmocap.body import skeleton as sk
+
+
+@struct.dataclass
+class Reference:
+    qpos: jax.Array  # [N, 76]
+    qvel: jax.Array  # [N, 75]
+    body_pos: jax.Array  # [N, 24, 3]
+    body_rot: jax.Array  # [N, 24, 3, 3]
+    body_vel: jax.Array  # [N, 24, 3]  (p[t+1] - p[t]) * fps
+    body_angvel: jax.Array  # [N, 24, 3] world frame
+    clip_start: jax.Array  # [C] int32
+    clip_len: jax.Array  # [C] int32
+    clip_of_frame: jax.Array  # [N] int32
+    fps: float = struct.field(pytree_node=False, default=30.0)
+
+    @property
+    def num_clips(self) -> int:
+        return int(self.clip_start.shape[0])
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.qpos.shape[0])
+
+
+def _axis_angle_np(rel: np.ndarray) -> np.ndarray:
+    return np.asarray(_AXIS_ANGLE(jnp.asarray(rel, jnp.float32)))
+
+
+_AXIS_ANGLE = jax.jit(rot.matrix_to_axis_angle)
+_FK = jax.jit(kin.forward_kinematics)
+
+# Reference hinge speeds above this are Euler-chart artefacts (a triple
+# jumping near gimbal lock), not motion: clip them (rad/s).
+MAX_HINGE_SPEED = 20.0
+
+
+def build_reference(spec: hu.HumanoidSpec, clips, fps: float = 30.0) -> Reference:
+    """clips: iterable of (root_trans [T, 3], rotmats [T, 24, 3, 3]) at ``fps``.
+
+    Per-frame quantities are computed on all clips at once (one compile),
+    finite differences within each clip (the last frame repeats the one
+    before it).
+    """
+    clips = [(np.asarray(r, np.float32), np.asarray(m, np.float32)) for r, m in clips]
+    if not clips:
+        raise ValueError("build_reference needs at least one clip")
+    lens = np.array([len(r) for r, _ in clips], np.int32)
+    if np.any(lens < 3):
+        raise ValueError(f"every clip needs >= 3 frames to track, got lengths {lens.tolist()}")
+    starts = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int32)
+    root = np.concatenate([r for r, _ in clips])
+    rm = np.concatenate([m for _, m in clips])
+    offsets = jnp.asarray(sk.scaled_offsets(spec.shape), jnp.float32)
+    pos, grot = (np.asarray(a) for a in _FK(jnp.asarray(rm), jnp.asarray(root), offsets))
+    qpos = np.array(hu.qpos_from_pose(spec, jnp.asarray(rm), jnp.asarray(root)))
+    h = spec.hinge_qpos_adr.reshape(-1)
+    hd = spec.hinge_dof_adr.reshape(-1)
+    clip_of_frame = np.repeat(np.arange(len(clips), dtype=np.int32), lens)
+    nxt = np.arange(len(root)) + 1
+    last = starts + lens - 1
+    nxt[last] = last  # no successor: difference with itself, fixed below
+    for s0, e in zip(starts, last, strict=True):
+        qpos[s0 : e + 1, h] = np.unwrap(qpos[s0 : e + 1, h], axis=0)
+    qvel = np.zeros((len(root), spec.model.nv), np.float32)
+    qvel[:, 0:3] = (qpos[nxt, 0:3] - qpos[:, 0:3]) * fps
+    # MuJoCo's free-joint angular velocity is in the body (local) frame.
+    r0 = rm[:, 0]
+    qvel[:, 3:6] = _axis_angle_np(np.einsum("tji,tjk->tik", r0, r0[nxt])) * fps
+    qvel[:, hd] = np.clip((qpos[nxt][:, h] - qpos[:, h]) * fps, -MAX_HINGE_SPEED, MAX_HINGE_SPEED)
+    vel = (pos[nxt] - pos) * fps
+    angvel = _axis_angle_np(np.einsum("t...ij,t...kj->t...ik", grot[nxt], grot)) * fps
+    # The last frame of each clip copies the one before it.
+    for a in (qvel, vel, angvel):
+        a[last] = a[last - 1]
+    return Reference(
+        qpos=jnp.asarray(qpos), qvel=jnp.asarray(qvel), body_pos=jnp.asarray(pos), body_rot=jnp.asarray(grot),
+        body_vel=jnp.asarray(vel.astype(np.float32)), body_angvel=jnp.asarray(angvel.astype(np.float32)),
+        clip_start=jnp.asarray(starts), clip_len=jnp.asarray(lens), clip_of_frame=jnp.asarray(clip_of_frame),
+        fps=float(fps),
+    )  # fmt: skip
+
+
+def standing_clip(num_frames: int = 90, shape=sk.DEFAULT_SHAPE):
+    """A still, standing reference in the rest pose (tests, sanity checks)."""
+    root = np.tile(sk.rest_positions(shape)[0], (num_frames, 1))
+    rm = np.tile(np.eye(3), (num_frames, sk.NUM_JOINTS, 1, 1))
+    return root, rm

@@ -1,0 +1,327 @@
+"""Train the tracking policy with Brax PPO over the MJX tracking env.
+
+    python -m mjxmocap.physics.train --config experiments/train_policy_cpu.py \
+        --out runs/policy [--resume runs/policy/policy_latest.msgpack] [--set ppo.num_timesteps=1e6]
+
+Checkpoints (params as flax msgpack, no pickle, plus a JSON with the config
+and cumulative steps) are written after every evaluation, so a run cut short
+resumes from its last one. Brax restores normaliser, policy and value
+parameters; the optimiser state restarts (Brax's restore API has no slot for
+it), which costs a few updates after a resume.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import importlib.util
+import json
+import os
+import platform
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax.envs.wrappers import training as brax_wrappers
+from brax.training.acme import running_statistics
+from brax.training.agents.ppo import networks as ppo_networks
+from brax.training.agents.ppo import train as ppo
+from flax import serialization
+from ml_collections import ConfigDict
+
+from mjxmocap.body import humanoid as hu
+from mjxmocap.physics import env as envlib
+from mjxmocap.physics import reference as reflib
+
+
+def _ensure_device_put_replicated():
+    """brax 0.14.2 calls jax.device_put_replicated, which jax 0.10 removed.
+
+    Checked fix (TRACKING_NOTES): replicate with a NamedSharding over a mesh
+    whose axis is named 'i', brax's pmap axis (another name recompiles every
+    evaluation). Only installed when jax lacks the function.
+    """
+    if hasattr(jax, "device_put_replicated"):
+        return
+    from jax.sharding import Mesh, NamedSharding
+    from jax.sharding import PartitionSpec as P
+
+    def device_put_replicated(x, devices):
+        mesh = Mesh(np.asarray(devices), ("i",))
+        sharding = NamedSharding(mesh, P("i"))
+        return jax.tree.map(lambda a: jax.device_put(jnp.stack([a] * len(devices)), sharding), x)
+
+    jax.device_put_replicated = device_put_replicated
+
+
+class FullResetWrapper(brax_wrappers.Wrapper):
+    """Auto-reset that calls ``env.reset`` with a fresh key on done.
+
+    Brax's AutoResetWrapper restores a cached first state, so every episode
+    would restart at the same reference frame; reference-state
+    initialisation needs a real reset (mujoco_playground's full_reset).
+    """
+
+    def reset(self, rng):
+        return self.env.reset(rng)
+
+    def step(self, state, action):
+        if "steps" in state.info:
+            state.info.update(steps=jnp.where(state.done, jnp.zeros_like(state.info["steps"]), state.info["steps"]))
+        state = state.replace(done=jnp.zeros_like(state.done))
+        state = self.env.step(state, action)
+        keys = jax.vmap(lambda k: jax.random.split(k, 2))(state.info["rng"])
+        fresh = self.env.reset(keys[:, 0])
+        done = state.done
+
+        def where_done(x, y):
+            if not hasattr(x, "shape") or not x.shape or x.shape[0] != done.shape[0]:
+                return y
+            return jnp.where(done.reshape([-1] + [1] * (x.ndim - 1)), x, y)
+
+        info = dict(state.info)
+        for k in ("frame", "clip", "noise_key", "noise_params"):
+            info[k] = where_done(fresh.info[k], info[k])
+        info["rng"] = keys[:, 1]
+        return state.replace(
+            pipeline_state=jax.tree.map(where_done, fresh.pipeline_state, state.pipeline_state),
+            obs=where_done(fresh.obs, state.obs),
+            info=info,
+        )
+
+
+def wrap_for_training(env, episode_length=300, action_repeat=1, randomization_fn=None):
+    env = brax_wrappers.VmapWrapper(env)
+    env = brax_wrappers.EpisodeWrapper(env, episode_length, action_repeat)
+    return FullResetWrapper(env)
+
+
+def default_config() -> ConfigDict:
+    c = ConfigDict()
+    c.env = envlib.default_config()
+    c.data = ConfigDict()
+    c.data.split = "train"
+    c.data.max_clips = 0  # 0 = all clips of the split
+    c.data.mirror = True  # add left-right mirrored copies
+    c.data.bank = ""  # "" = the shipped bank
+    c.data.max_stance_height_mm = 40.0
+    c.network = ConfigDict()
+    c.network.policy_hidden = (512, 512, 256)
+    c.network.value_hidden = (512, 512, 256)
+    c.network.init_std = 0.3  # x action_scale 0.5 = 0.15 rad exploration
+    c.ppo = ConfigDict()
+    c.ppo.num_timesteps = 2_000_000
+    c.ppo.num_envs = 1024
+    c.ppo.episode_length = 300
+    c.ppo.unroll_length = 20
+    c.ppo.batch_size = 512
+    c.ppo.num_minibatches = 16
+    c.ppo.num_updates_per_batch = 4
+    c.ppo.learning_rate = 3e-4
+    c.ppo.entropy_cost = 1e-3
+    c.ppo.discounting = 0.97
+    c.ppo.gae_lambda = 0.95
+    c.ppo.clipping_epsilon = 0.2
+    c.ppo.reward_scaling = 1.0
+    c.ppo.max_grad_norm = 1.0
+    c.ppo.num_evals = 10
+    c.ppo.num_eval_envs = 128
+    c.seed = 0
+    return c.lock()
+
+
+def load_config_file(path: str) -> ConfigDict:
+    spec = importlib.util.spec_from_file_location("_mjxmocap_cfg", path)
+    if spec is None or spec.loader is None:
+        raise ValueError(f"cannot load config file {path!r}")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.get_config()
+
+
+def apply_overrides(cfg: ConfigDict, overrides: list[str]) -> ConfigDict:
+    cfg = cfg.copy_and_resolve_references()
+    for item in overrides:
+        if "=" not in item:
+            raise ValueError(f"override {item!r} must look like key.sub=value")
+        key, val = item.split("=", 1)
+        node = cfg
+        *path, leaf = key.split(".")
+        for p in path:
+            node = node[p]
+        old = node[leaf]
+        node[leaf] = type(old)(float(val)) if isinstance(old, int | float) and not isinstance(old, bool) else (
+            val.lower() in ("1", "true", "yes") if isinstance(old, bool) else val)  # fmt: skip
+    return cfg
+
+
+def load_clips(cfg: ConfigDict):
+    """(root_trans, rotmats) at 30 fps for the config's split, with mirrors.
+
+    Converts every frame of the bank at once (one compile) rather than clip
+    by clip. Mirroring: M = diag(1, -1, 1) on positions, M R M on rotations,
+    left/right joints swapped (kinematics.mirror_motion, tested there).
+    """
+    from mjxmocap.body import rotations as rot
+    from mjxmocap.body import skeleton as sk
+    from mjxmocap.motion import bank as bank_lib
+
+    bank = bank_lib.MotionBank.load(cfg.data.bank or None)
+    arrays, infos = bank.arrays, bank.manifest["clips"]
+    rm_all = np.asarray(jax.jit(rot.quat_to_matrix)(jnp.asarray(arrays["quat"], jnp.float32)))
+    m = np.array([1.0, -1.0, 1.0], np.float32)
+    clips, names = [], []
+    lim = cfg.data.max_stance_height_mm
+    for i, info in enumerate(infos):
+        if cfg.data.split != "all" and info["split"] != cfg.data.split:
+            continue
+        # Clips whose feet stand on props (CMU subject 01 climbs a playground
+        # structure) cannot be tracked on a flat floor; the bank's stance
+        # height tells them apart.
+        if abs(info.get("stance_foot_height_mm", 0.0)) > lim:
+            continue
+        s0, n = int(arrays["clip_start"][i]), int(arrays["clip_len"][i])
+        root, rm = np.asarray(arrays["root_trans"][s0 : s0 + n], np.float32), rm_all[s0 : s0 + n]
+        clips.append((root, rm))
+        names.append({**info, "mirrored": False})
+        if cfg.data.mirror:
+            rmm = (rm * m[:, None] * m[None, :])[:, sk.MIRROR_PERM]
+            clips.append((root * m, rmm))
+            names.append({**info, "name": info["name"] + "@mirrored", "mirrored": True})
+    if cfg.data.max_clips:
+        clips, names = clips[: cfg.data.max_clips], names[: cfg.data.max_clips]
+    if not clips:
+        raise ValueError(f"no clips in split {cfg.data.split!r}")
+    return clips, names
+
+
+def network_factory(cfg: ConfigDict):
+    """Brax PPO networks: gaussian policy with a learned, state-independent
+    log-std starting at ``init_std`` (PHC-style small exploration noise: a
+    tanh-squashed unit-std start shakes the humanoid off its feet within a
+    few frames) and a near-zero initial mean (start from the reference)."""
+    return functools.partial(
+        ppo_networks.make_ppo_networks, policy_hidden_layer_sizes=tuple(cfg.network.policy_hidden),
+        value_hidden_layer_sizes=tuple(cfg.network.value_hidden), distribution_type="normal",
+        noise_std_type="log", init_noise_std=float(cfg.network.init_std),
+        mean_kernel_init_fn=jax.nn.initializers.variance_scaling,
+        mean_kernel_init_kwargs={"scale": 0.01, "mode": "fan_in", "distribution": "uniform"},
+    )  # fmt: skip
+
+
+def make_networks(cfg: ConfigDict, obs_size: int, action_size: int):
+    return network_factory(cfg)(obs_size, action_size, preprocess_observations_fn=running_statistics.normalize)
+
+
+def save_params(path: str, params, meta: dict) -> None:
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    state = serialization.to_state_dict(jax.device_get(params))
+    with open(path + ".tmp", "wb") as f:
+        f.write(serialization.msgpack_serialize(state))
+    os.replace(path + ".tmp", path)
+    with open(os.path.splitext(path)[0] + ".json", "w") as f:
+        json.dump(meta, f, indent=2, default=str)
+
+
+def load_params(path: str, template):
+    with open(path, "rb") as f:
+        state = serialization.msgpack_restore(f.read())
+    return serialization.from_state_dict(template, state)
+
+
+def params_template(cfg: ConfigDict, obs_size: int, action_size: int):
+    nets = make_networks(cfg, obs_size, action_size)
+    key = jax.random.PRNGKey(0)
+    spec = jax.ShapeDtypeStruct((obs_size,), jnp.float32)
+    norm = running_statistics.init_state(spec)
+    return (norm, nets.policy_network.init(key), nets.value_network.init(key))
+
+
+def make_policy_fn(cfg: ConfigDict, params, obs_size: int, action_size: int, deterministic: bool = True):
+    nets = make_networks(cfg, obs_size, action_size)
+    return ppo_networks.make_inference_fn(nets)(params[:2], deterministic=deterministic)
+
+
+def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, clips=None):
+    """Run PPO; returns (params, summary dict). Checkpoints go to out_dir.
+
+    ``clips`` (list of (root_trans, rotmats)) replaces the bank, for tests.
+    """
+    _ensure_device_put_replicated()
+    spec = hu.build(cfg.env.humanoid)
+    if clips is None:
+        clips, infos = load_clips(cfg)
+    else:
+        infos = [{"name": f"clip{i}"} for i in range(len(clips))]
+    ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz)
+    env = envlib.TrackingEnv(ref, cfg.env, spec)
+    obs_size, act_size = env.observation_size, env.action_size
+    prior_steps, restore = 0, None
+    if resume:
+        restore = load_params(resume, params_template(cfg, obs_size, act_size))
+        with open(os.path.splitext(resume)[0] + ".json") as f:
+            prior_steps = int(json.load(f).get("total_env_steps", 0))
+        log(f"resuming from {resume} ({prior_steps} env steps so far)")
+    log(f"{len(clips)} clips, {ref.num_frames} frames; obs {obs_size}, act {act_size}; device {jax.devices()[0]}")
+    t0 = time.time()
+    history = []
+    meta_base = {
+        "config": cfg.to_dict(), "clips": [i.get("name", "") for i in infos], "device": str(jax.devices()[0]),
+        "host": platform.node(), "obs_size": obs_size, "action_size": act_size,
+    }  # fmt: skip
+
+    def progress(step, metrics):
+        el = time.time() - t0
+        row = {"step": int(step) + prior_steps, "wall_s": el,
+               **{k: float(v) for k, v in metrics.items() if np.ndim(v) == 0}}  # fmt: skip
+        history.append(row)
+        log(f"[{el:7.1f}s] steps {row['step']:>11,}  sps {row.get('training/sps', 0):9.0f}  "
+            f"reward {row.get('eval/episode_reward', float('nan')):8.2f}  "
+            f"ep_len {row.get('eval/avg_episode_length', float('nan')):6.1f}  "
+            f"mean_err {1000 * row.get('eval/episode_mean_err', float('nan')) / max(row.get('eval/avg_episode_length', 1), 1):6.1f} mm")  # fmt: skip
+
+    def on_params(step, make_policy, params):
+        meta = {**meta_base, "total_env_steps": int(step) + prior_steps, "wall_s": time.time() - t0,
+                "history": history}  # fmt: skip
+        save_params(os.path.join(out_dir, "policy_latest.msgpack"), params, meta)
+
+    p = cfg.ppo
+    make_policy, params, _ = ppo.train(
+        environment=env, num_timesteps=int(p.num_timesteps), num_envs=int(p.num_envs),
+        episode_length=int(p.episode_length), wrap_env_fn=wrap_for_training, unroll_length=int(p.unroll_length),
+        batch_size=int(p.batch_size), num_minibatches=int(p.num_minibatches),
+        num_updates_per_batch=int(p.num_updates_per_batch), learning_rate=float(p.learning_rate),
+        entropy_cost=float(p.entropy_cost), discounting=float(p.discounting), gae_lambda=float(p.gae_lambda),
+        clipping_epsilon=float(p.clipping_epsilon), reward_scaling=float(p.reward_scaling),
+        max_grad_norm=float(p.max_grad_norm), normalize_observations=True, num_evals=int(p.num_evals),
+        num_eval_envs=int(p.num_eval_envs), network_factory=network_factory(cfg), seed=int(cfg.seed),
+        progress_fn=progress, policy_params_fn=on_params, restore_params=restore,
+    )  # fmt: skip
+    summary = {**meta_base, "total_env_steps": (history[-1]["step"] if history else prior_steps),
+               "wall_s": time.time() - t0, "history": history}  # fmt: skip
+    save_params(os.path.join(out_dir, "policy_latest.msgpack"), params, summary)
+    return params, summary
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", default=os.path.join("experiments", "train_policy_cpu.py"))
+    ap.add_argument("--out", default=os.path.join("runs", "policy"))
+    ap.add_argument("--resume", default=None, help="a policy_latest.msgpack to continue from")
+    ap.add_argument("--set", nargs="*", default=[], help="config overrides key.sub=value")
+    a = ap.parse_args(argv)
+    try:
+        cfg = apply_overrides(load_config_file(a.config), a.set)
+        if a.resume and not os.path.exists(a.resume):
+            raise ValueError(f"--resume {a.resume!r} does not exist")
+    except (ValueError, KeyError, AttributeError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    train(cfg, a.out, a.resume)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
