@@ -158,7 +158,8 @@ def load_amc(amc_path, asf_path=None, fps: float = 120.0, name: str | None = Non
                 raise ValueError(f"{asf_path}: bone {b} appears twice in the hierarchy")
             bone = asf["bones"][b]
             # A bone starts where its parent bone ends (the root has no length).
-            off = np.zeros(3) if parent_bone == "root" else asf["bones"][parent_bone]["direction"] * asf["bones"][parent_bone]["length"]
+            pb = asf["bones"].get(parent_bone)
+            off = np.zeros(3) if parent_bone == "root" else pb["direction"] * pb["length"]
             names.append(b)
             parents.append(parent_idx)
             offsets.append(off * unit)

@@ -151,6 +151,12 @@ def infer_scale(offsets: np.ndarray, parents: np.ndarray) -> float:
     raise ValueError(f"cannot infer BVH units: rest skeleton spans {span:.3g} units; pass units=<metres per unit>")
 
 
+def _fps(frame_time: float) -> float:
+    """1 / frame_time, snapped to an integer rate when files round it (.0083333 -> 120)."""
+    fps = 1.0 / frame_time
+    return float(round(fps)) if abs(fps - round(fps)) < 0.01 else fps
+
+
 def load_bvh(path, units="auto", name: str | None = None) -> SourceMotion:
     path = Path(path)
     d = parse_bvh(path)
@@ -182,7 +188,7 @@ def load_bvh(path, units="auto", name: str | None = None) -> SourceMotion:
         joint_names=tuple(d["names"]),
         parents=d["parents"],
         positions=pos.astype(np.float32),
-        fps=float(1.0 / d["frame_time"]),
+        fps=_fps(d["frame_time"]),
         rotations=glob.astype(np.float32),
         rest_positions=rest_from_offsets(offsets, d["parents"]) @ W_YUP_FACING_Z.T,
         meta={"format": "bvh", "file": str(path), "skeleton": "cmu_bvh", "unit_m": scale},
