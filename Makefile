@@ -26,3 +26,13 @@ lint: $(STAMP)
 
 bank: $(STAMP)
 	$(PY) -m mjxmocap.motion.build
+
+.PHONY: train-policy bench-sim
+# Reduced CPU config by default; on the GPU: make train-policy CONFIG=experiments/train_policy_gpu.py
+CONFIG ?= experiments/train_policy_cpu.py
+POLICY_OUT ?= runs/policy
+train-policy: $(STAMP)
+	PYTHONUNBUFFERED=1 $(PY) -m mjxmocap.physics.train --config $(CONFIG) --out $(POLICY_OUT)
+
+bench-sim: $(STAMP)
+	$(PY) -m experiments.bench_sim

@@ -26,13 +26,15 @@ def main(argv=None):
     on_gpu = jax.default_backend() == "gpu"
     ap.add_argument("--envs", default="1024,4096" if on_gpu else "32")
     ap.add_argument("--steps", type=float, default=3e6 if on_gpu else 2e4)
-    ap.add_argument("--config", default="experiments/train_policy_gpu.py" if on_gpu else "experiments/train_policy_cpu.py")
+    default_cfg = "experiments/train_policy_gpu.py" if on_gpu else "experiments/train_policy_cpu.py"
+    ap.add_argument("--config", default=default_cfg)
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
     out = a.out or os.path.join(os.path.dirname(__file__), "results", f"bench_train_{jax.default_backend()}.json")
     os.makedirs(os.path.dirname(out), exist_ok=True)
     res = {"command": " ".join(["python -m experiments.bench_train", *(argv or sys.argv[1:])]),
-           "device": str(jax.devices()[0].device_kind), "host": platform.node(), "config": a.config, "runs": {}}  # fmt: skip
+           "device": str(jax.devices()[0].device_kind), "host": platform.node(), "config": a.config,
+           "runs": {}}  # fmt: skip
     for n in [int(x) for x in a.envs.split(",")]:
         cfg = train.load_config_file(a.config).copy_and_resolve_references()
         cfg.ppo.num_envs = n

@@ -82,8 +82,11 @@ class FullResetWrapper(brax_wrappers.Wrapper):
             return jnp.where(done.reshape([-1] + [1] * (x.ndim - 1)), x, y)
 
         info = dict(state.info)
-        for k in ("frame", "clip", "noise_key", "noise_params"):
-            info[k] = where_done(fresh.info[k], info[k])
+        # Episode-level info of the env comes from the fresh reset; the
+        # wrappers' own counters (steps, truncation) are theirs to manage.
+        for k in fresh.info:
+            if k in info and k not in ("steps", "truncation", "rng"):
+                info[k] = where_done(fresh.info[k], info[k])
         info["rng"] = keys[:, 1]
         return state.replace(
             pipeline_state=jax.tree.map(where_done, fresh.pipeline_state, state.pipeline_state),
@@ -244,19 +247,24 @@ def make_policy_fn(cfg: ConfigDict, params, obs_size: int, action_size: int, det
     return ppo_networks.make_inference_fn(nets)(params[:2], deterministic=deterministic)
 
 
-def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, clips=None):
+def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, clips=None, env=None):
     """Run PPO; returns (params, summary dict). Checkpoints go to out_dir.
 
-    ``clips`` (list of (root_trans, rotmats)) replaces the bank, for tests.
+    ``clips`` (list of (root_trans, rotmats)) replaces the bank; ``env`` (any
+    Brax Env keeping a PRNG key in ``info['rng']``) replaces the tracking env.
     """
     _ensure_device_put_replicated()
-    spec = hu.build(cfg.env.humanoid)
-    if clips is None:
-        clips, infos = load_clips(cfg)
+    if env is None:
+        spec = hu.build(cfg.env.humanoid)
+        if clips is None:
+            clips, infos = load_clips(cfg)
+        else:
+            infos = [{"name": f"clip{i}"} for i in range(len(clips))]
+        ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz)
+        env = envlib.TrackingEnv(ref, cfg.env, spec)
+        log(f"{len(clips)} clips, {ref.num_frames} frames")
     else:
-        infos = [{"name": f"clip{i}"} for i in range(len(clips))]
-    ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz)
-    env = envlib.TrackingEnv(ref, cfg.env, spec)
+        infos = []
     obs_size, act_size = env.observation_size, env.action_size
     prior_steps, restore = 0, None
     if resume:
@@ -264,7 +272,7 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         with open(os.path.splitext(resume)[0] + ".json") as f:
             prior_steps = int(json.load(f).get("total_env_steps", 0))
         log(f"resuming from {resume} ({prior_steps} env steps so far)")
-    log(f"{len(clips)} clips, {ref.num_frames} frames; obs {obs_size}, act {act_size}; device {jax.devices()[0]}")
+    log(f"obs {obs_size}, act {act_size}; device {jax.devices()[0]}")
     t0 = time.time()
     history = []
     meta_base = {
@@ -277,10 +285,11 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         row = {"step": int(step) + prior_steps, "wall_s": el,
                **{k: float(v) for k, v in metrics.items() if np.ndim(v) == 0}}  # fmt: skip
         history.append(row)
+        ep_len = row.get("eval/avg_episode_length", float("nan"))
+        err_mm = 1000 * row.get("eval/episode_mean_err", float("nan")) / max(ep_len, 1)
         log(f"[{el:7.1f}s] steps {row['step']:>11,}  sps {row.get('training/sps', 0):9.0f}  "
-            f"reward {row.get('eval/episode_reward', float('nan')):8.2f}  "
-            f"ep_len {row.get('eval/avg_episode_length', float('nan')):6.1f}  "
-            f"mean_err {1000 * row.get('eval/episode_mean_err', float('nan')) / max(row.get('eval/avg_episode_length', 1), 1):6.1f} mm")  # fmt: skip
+            f"reward {row.get('eval/episode_reward', float('nan')):8.2f}  ep_len {ep_len:6.1f}  "
+            f"mean_err {err_mm:6.1f} mm")  # fmt: skip
 
     def on_params(step, make_policy, params):
         meta = {**meta_base, "total_env_steps": int(step) + prior_steps, "wall_s": time.time() - t0,

@@ -1,0 +1,108 @@
+"""Tracking env: reward behaviour, noise model, jit/no-retrace, PD standing."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjxmocap.body import humanoid as hu
+from mjxmocap.physics import env as envlib
+from mjxmocap.physics import noise as noise_lib
+from mjxmocap.physics import reference as reflib
+
+
+def _bodies(seed=0):
+    rng = np.random.default_rng(seed)
+    pos = jnp.asarray(rng.normal(size=(24, 3)), jnp.float32)
+    rot = jnp.broadcast_to(jnp.eye(3), (24, 3, 3))
+    return pos, rot
+
+
+def test_reward_perfect_tracking_scores_the_maximum():
+    w = envlib.default_config().reward
+    pos, rot = _bodies()
+    vel = jnp.zeros((24, 3))
+    r, terms, dist = envlib.tracking_reward(w, 30.0, pos, rot, pos, rot, pos, rot, vel, vel, 0.0)
+    # exp(0) for every term: the maximum is the sum of the weights.
+    # (arccos is clipped at 1 - 1e-6, so a perfect rotation reads 1.4e-3 rad.)
+    np.testing.assert_allclose(r, w.w_pos + w.w_rot + w.w_vel + w.w_angvel, rtol=1e-4)
+    assert float(jnp.max(dist)) == 0.0
+
+
+def test_reward_falls_with_error_and_power():
+    w = envlib.default_config().reward
+    pos, rot = _bodies()
+    vel = jnp.zeros((24, 3))
+    best, _, _ = envlib.tracking_reward(w, 30.0, pos, rot, pos, rot, pos, rot, vel, vel, 0.0)
+    prev = best
+    for err in (0.02, 0.05, 0.1):
+        moved = pos + err
+        r, terms, _ = envlib.tracking_reward(w, 30.0, moved, rot, moved, rot, pos, rot, vel, vel, 0.0)
+        # Same displacement before and after: velocity term unchanged, position term
+        # = 0.5 exp(-100 * 3 err^2).
+        np.testing.assert_allclose(terms["r_pos"], w.w_pos * np.exp(-w.k_pos * 3 * err**2), rtol=1e-5)
+        assert r < prev
+        prev = r
+    r_pow, _, _ = envlib.tracking_reward(w, 30.0, pos, rot, pos, rot, pos, rot, vel, vel, 1000.0)
+    np.testing.assert_allclose(best - r_pow, w.w_power * 1000.0, rtol=1e-5)
+
+
+def test_noise_is_deterministic_and_scaled():
+    cfg = noise_lib.default_noise_config().copy_and_resolve_references()
+    cfg.clean_prob = 0.0
+    cfg.outlier_prob = 0.0
+    adr = np.arange(7, 76)
+    q = jnp.zeros(76).at[3].set(1.0)
+    key = jax.random.PRNGKey(3)
+    params = noise_lib.episode_params(cfg, key)
+    f = jax.jit(lambda fr: noise_lib.corrupt_qpos(cfg, key, params, q, fr, adr, 30.0))
+    a, b = f(jnp.int32(5)), f(jnp.int32(5))
+    np.testing.assert_array_equal(a, b)
+    jit = np.stack([np.asarray(f(jnp.int32(i)))[7:] for i in range(200)])
+    assert abs(jit.std() - cfg.joint_sigma) < 0.2 * cfg.joint_sigma
+    z = np.stack([np.asarray(f(jnp.int32(i)))[2] for i in range(200)])
+    assert np.max(np.abs(z)) <= 2 * cfg.height_drift_m + 5 * cfg.root_pos_sigma
+    # A clean episode leaves the reference untouched.
+    cfg.clean_prob = 1.0
+    p_clean = noise_lib.episode_params(cfg, key)
+    np.testing.assert_allclose(noise_lib.corrupt_qpos(cfg, key, p_clean, q, jnp.int32(4), adr, 30.0), q, atol=1e-7)
+
+
+@pytest.fixture(scope="module")
+def standing_env():
+    cfg = envlib.default_config().copy_and_resolve_references()
+    cfg.noise.enabled = False
+    cfg.init_hinge_noise = 0.0
+    spec = hu.build(cfg.humanoid)
+    ref = reflib.build_reference(spec, [reflib.standing_clip(150)])
+    return envlib.TrackingEnv(ref, cfg, spec)
+
+
+def test_env_jit_shapes_no_nan_no_retrace_and_pd_stands(standing_env):
+    env = standing_env
+    traces = []
+
+    def step(s, a):
+        traces.append(1)
+        return env.step(s, a)
+
+    reset, step = jax.jit(env.reset), jax.jit(step)
+    s = reset(jax.random.PRNGKey(0))
+    s = s.replace(info={**s.info, "frame": jnp.int32(0)})  # start of the 150-frame clip
+    assert s.obs.shape == (env.observation_size,)
+    assert env.action_size == hu.NUM_HINGES
+    z0 = float(s.pipeline_state.qpos[2])
+    zero = jnp.zeros(env.action_size)
+    for _ in range(90):  # 3 s at 30 Hz with zero residual: PD holds the pose
+        s = step(s, zero)
+        assert float(s.done) == 0.0
+    for _ in range(80):  # the clip ends at frame 149: done without a fall
+        s = step(s, zero)
+        if float(s.done):
+            break
+    assert int(s.info["frame"]) == 149 and float(s.metrics["max_err"]) < 0.1
+    assert len(traces) == 1, "second call of the jitted step traced again"
+    assert np.all(np.isfinite(np.asarray(s.obs)))
+    assert abs(float(s.pipeline_state.qpos[2]) - z0) < 0.03
+    assert float(s.metrics["max_err"]) < 0.1
+    assert float(s.reward) > 0.7 * (0.5 + 0.3 + 0.1 + 0.1)

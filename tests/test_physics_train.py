@@ -1,0 +1,74 @@
+"""PPO pipeline (our wrappers, networks, checkpoints) learns a task with a tiny budget."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from brax.envs import base as brax_base
+
+from mjxmocap.physics import train
+
+
+class Reach(brax_base.Env):
+    """1-D point that must move to a target: x' = x + 0.1 clip(a), r = -|x - g|.
+
+    With x, g ~ U(-1, 1) the mean start distance is 2/3, so standing still for
+    20 steps scores about -13; moving at full speed scores about -3.
+    """
+
+    observation_size = 2
+    action_size = 1
+    backend = "none"
+
+    def reset(self, rng):
+        k1, k2, k3 = jax.random.split(rng, 3)
+        x = jax.random.uniform(k1, (), minval=-1, maxval=1)
+        g = jax.random.uniform(k2, (), minval=-1, maxval=1)
+        z = jnp.zeros(())
+        return brax_base.State(jnp.stack([x, g]), jnp.stack([x, g]), z, z, {"dist": z}, {"rng": k3})
+
+    def step(self, state, action):
+        x, g = state.pipeline_state[0], state.pipeline_state[1]
+        x = x + 0.1 * jnp.clip(action[0], -1, 1)
+        d = jnp.abs(x - g)
+        ps = jnp.stack([x, g])
+        return state.replace(pipeline_state=ps, obs=ps, reward=-d, metrics={**state.metrics, "dist": d})
+
+
+def _cfg():
+    c = train.default_config().copy_and_resolve_references()
+    c.network.policy_hidden = (32, 32)
+    c.network.value_hidden = (32, 32)
+    c.network.init_std = 0.5
+    p = c.ppo
+    p.num_timesteps, p.num_envs, p.batch_size, p.num_minibatches = 2**15, 32, 32, 4
+    p.unroll_length, p.num_updates_per_batch, p.episode_length = 8, 4, 20
+    p.num_evals, p.num_eval_envs, p.learning_rate, p.discounting = 3, 64, 3e-3, 0.9
+    return c
+
+
+def test_ppo_learns_reach_and_checkpoint_round_trips(tmp_path):
+    cfg = _cfg()
+    params, summary = train.train(cfg, str(tmp_path), env=Reach(), log=lambda *_: None)
+    rewards = [h["eval/episode_reward"] for h in summary["history"]]
+    # Untrained policy ~ -13 (barely moves); threshold -7 needs the policy to
+    # head for the target in most episodes.
+    assert rewards[0] < -9, rewards
+    assert rewards[-1] > -7, rewards
+    # Checkpoint written, loads back to identical policy outputs.
+    path = tmp_path / "policy_latest.msgpack"
+    assert path.exists() and (tmp_path / "policy_latest.json").exists()
+    loaded = train.load_params(str(path), train.params_template(cfg, 2, 1))
+    obs = jnp.array([0.5, -0.5])
+    a1, _ = train.make_policy_fn(cfg, params, 2, 1)(obs, jax.random.PRNGKey(0))
+    a2, _ = train.make_policy_fn(cfg, loaded, 2, 1)(obs, jax.random.PRNGKey(0))
+    np.testing.assert_allclose(a1, a2, rtol=1e-6)
+    assert float(a1[0]) < 0  # target is below: move down
+
+
+def test_overrides_and_config_errors(tmp_path):
+    cfg = train.apply_overrides(train.default_config(), ["ppo.num_envs=8", "data.mirror=false"])
+    assert cfg.ppo.num_envs == 8 and cfg.data.mirror is False
+    with pytest.raises(ValueError, match="key.sub=value"):
+        train.apply_overrides(train.default_config(), ["ppo.num_envs"])
+    assert train.main(["--config", str(tmp_path / "missing.py")]) == 2
