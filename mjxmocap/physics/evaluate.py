@@ -1,0 +1,214 @@
+"""Evaluate a tracking policy on every clip of the train and held-out splits.
+
+    python -m mjxmocap.physics.evaluate [--policy assets/policy/tracking_policy.msgpack]
+        [--splits train,heldout] [--max-frames 0] [--out experiments/results/policy_eval.json]
+
+Each clip is tracked from its first frame to its last with the deterministic
+policy, once with the clean reference and once with the documented reference
+noise (physics/noise.py, every episode noisy), all clips in one jitted,
+vmapped rollout. Per clip and overall it reports: success (UHC/PHC rule: the
+clip fails as soon as the mean body distance to the clean reference exceeds
+0.5 m), mean body-position error (mm, over the frames before a failure),
+foot sliding (mm/frame where the reference foot is planted) and ground
+penetration of the foot soles (mean depth mm, share of frames > 5 mm).
+No helper forces exist in the env; every result says so.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from mujoco import mjx
+
+from mjxmocap.body import humanoid as hu
+from mjxmocap.eval import metrics as M
+from mjxmocap.physics import env as envlib
+from mjxmocap.physics import reference as reflib
+from mjxmocap.physics import train as trainlib
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+DEFAULT_POLICY = os.path.join(REPO, "assets", "policy", "tracking_policy.msgpack")
+SUCCESS_DISTANCE = 0.5
+
+
+def load_policy(path: str):
+    """(config, params, obs_size, action_size) of a saved policy (msgpack + json)."""
+    meta_path = os.path.splitext(path)[0] + ".json"
+    if not os.path.exists(path) or not os.path.exists(meta_path):
+        raise ValueError(f"policy {path!r} (and its .json beside it) not found")
+    with open(meta_path) as f:
+        meta = json.load(f)
+    cfg = trainlib.default_config().copy_and_resolve_references()
+    _merge(cfg, meta["config"])
+    obs, act = int(meta["obs_size"]), int(meta["action_size"])
+    params = trainlib.load_params(path, trainlib.params_template(cfg, obs, act))
+    return cfg, params, obs, act, meta
+
+
+def _merge(cfg, d):
+    """Write a saved config dict into a (default) ConfigDict, keeping types."""
+    for k, v in d.items():
+        if k not in cfg:
+            continue
+        if isinstance(v, dict):
+            _merge(cfg[k], v)
+        else:
+            cur = cfg[k]
+            cfg[k] = tuple(v) if isinstance(cur, tuple) else type(cur)(v) if cur is not None else v
+
+
+def _sole_lowest(spec, d_geom_xpos, d_geom_xmat):
+    """Lowest z of each foot box [.., 4] from geom centres / orientations."""
+    ids = np.asarray(spec.foot_geom_ids)
+    half = jnp.asarray(spec.model.geom_size[ids])  # [4, 3]
+    z = d_geom_xpos[..., ids, 2]
+    rz = d_geom_xmat[..., ids, 2, :]  # third row: world z of each box axis
+    return z - jnp.sum(jnp.abs(rz) * half, -1)
+
+
+def rollout_clips(env: envlib.TrackingEnv, policy, num_steps: int, noisy: bool, seed: int = 0):
+    """Track every clip of env.ref from its frame 0 for num_steps steps (vmapped)."""
+    ref = env.ref
+    n = ref.num_clips
+
+    def start(c, key):
+        s = env.reset(key)
+        f = ref.clip_start[c]
+        data = s.pipeline_state.replace(qpos=ref.qpos[f], qvel=ref.qvel[f])
+        data = mjx.forward(env._mx, data)
+        info = {**s.info, "frame": f.astype(jnp.int32), "clip": c.astype(jnp.int32)}
+        if noisy:
+            info["noise_params"] = info["noise_params"].at[0].set(1.0)
+        else:
+            info["noise_params"] = info["noise_params"].at[0].set(0.0)
+        return s.replace(pipeline_state=data, info=info, obs=env._observe(data, info))
+
+    def one(c, key):
+        s0 = start(c, key)
+
+        def body(s, k):
+            a, _ = policy(s.obs, k)
+            s = env.step(s, a)
+            d = s.pipeline_state
+            out = (d.xpos[env._body], _sole_lowest(env.spec, d.geom_xpos, d.geom_xmat), s.info["frame"])
+            return s, out
+
+        keys = jax.random.split(key, num_steps)
+        _, (pos, sole, frame) = jax.lax.scan(body, s0, keys)
+        return pos, sole, frame
+
+    keys = jax.random.split(jax.random.PRNGKey(seed), n)
+    return jax.jit(jax.vmap(one))(jnp.arange(n), keys)
+
+
+def summarize(ref: reflib.Reference, pos, sole, frame, names) -> list[dict]:
+    pos, sole, frame = np.asarray(pos), np.asarray(sole), np.asarray(frame)
+    rows = []
+    for c, name in enumerate(names):
+        n = int(ref.clip_len[c])
+        steps = n - 1
+        p = pos[c, :steps]
+        fr = frame[c, :steps]
+        r = np.asarray(ref.body_pos)[fr]
+        dist = np.linalg.norm(p - r, axis=-1).mean(-1)  # [steps]
+        over = np.nonzero(dist > SUCCESS_DISTANCE)[0]
+        fail = int(over[0]) if len(over) else steps
+        ok = slice(0, max(fail, 1))
+        slide = float(M.foot_sliding(jnp.asarray(p[ok]), jnp.asarray(r[ok])))
+        depth = np.maximum(-sole[c, :steps][ok], 0.0)
+        rows.append({
+            "clip": name, "frames": n, "success": bool(len(over) == 0),
+            "failed_at_frame": None if not len(over) else fail,
+            "mean_body_error_mm": float(1000 * dist[ok].mean()),
+            "foot_sliding_mm": slide,
+            "penetration_mm": float(1000 * depth.max(-1).mean()),
+            "penetration_freq": float((depth.max(-1) > 0.005).mean()),
+        })  # fmt: skip
+    return rows
+
+
+def _overall(rows):
+    if not rows:
+        return {}
+    return {
+        "clips": len(rows),
+        "success_rate": float(np.mean([r["success"] for r in rows])),
+        "mean_body_error_mm": float(np.mean([r["mean_body_error_mm"] for r in rows])),
+        "foot_sliding_mm": float(np.mean([r["foot_sliding_mm"] for r in rows])),
+        "penetration_mm": float(np.mean([r["penetration_mm"] for r in rows])),
+        "penetration_freq": float(np.mean([r["penetration_freq"] for r in rows])),
+    }
+
+
+def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0, log=print) -> dict:
+    cfg, params, obs_size, act_size, meta = load_policy(policy_path)
+    policy = trainlib.make_policy_fn(cfg, params, obs_size, act_size, deterministic=True)
+    spec = hu.build(cfg.env.humanoid)
+    results = {"policy": os.path.relpath(policy_path, REPO), "policy_env_steps": meta.get("total_env_steps"),
+               "helper_forces": "none (the env has no residual root force)", "device": str(jax.devices()[0]),
+               "host": platform.node(), "success_rule": f"mean body distance <= {SUCCESS_DISTANCE} m on every frame",
+               "splits": {}}  # fmt: skip
+    for split in splits:
+        dcfg = cfg.copy_and_resolve_references()
+        dcfg.data.split = split
+        dcfg.data.mirror = False
+        dcfg.data.max_clips = 0
+        clips, infos = trainlib.load_clips(dcfg)
+        if max_frames:
+            clips = [(r[:max_frames], m[:max_frames]) for r, m in clips]
+        ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz)
+        names = [i["name"] for i in infos]
+        for noisy in (False, True):
+            ecfg = cfg.env.copy_and_resolve_references()
+            ecfg.noise.enabled = noisy
+            ecfg.init_hinge_noise = 0.0
+            env = envlib.TrackingEnv(ref, ecfg, spec)
+            steps = int(np.max(np.asarray(ref.clip_len))) - 1
+            t = time.time()
+            out = rollout_clips(env, policy, steps, noisy)
+            jax.block_until_ready(out)
+            rows = summarize(ref, *out, names)
+            key = f"{split}_{'noisy' if noisy else 'clean'}"
+            results["splits"][key] = {"overall": _overall(rows), "clips": rows, "wall_s": time.time() - t}
+            log(f"\n== {key}: {len(rows)} clips, {time.time() - t:.1f} s")
+            log(f"{'clip':34s} {'frames':>6s} {'ok':>3s} {'err mm':>8s} {'slide':>7s} {'pen mm':>7s}")
+            for r in rows:
+                log(f"{r['clip']:34s} {r['frames']:6d} {'yes' if r['success'] else 'NO':>3s} "
+                    f"{r['mean_body_error_mm']:8.1f} {r['foot_sliding_mm']:7.2f} {r['penetration_mm']:7.2f}")
+            o = results["splits"][key]["overall"]
+            log(f"{'overall':34s} success {100 * o['success_rate']:.1f}%  err {o['mean_body_error_mm']:.1f} mm  "
+                f"slide {o['foot_sliding_mm']:.2f} mm  pen {o['penetration_mm']:.2f} mm")  # fmt: skip
+    return results
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--policy", default=DEFAULT_POLICY)
+    ap.add_argument("--splits", default="train,heldout")
+    ap.add_argument("--max-frames", type=int, default=0, help="cap each clip (0 = whole clips)")
+    ap.add_argument("--out", default=os.path.join(REPO, "experiments", "results", "policy_eval.json"))
+    a = ap.parse_args(argv)
+    try:
+        res = evaluate(a.policy, tuple(a.splits.split(",")), a.max_frames)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    args = argv if argv is not None else sys.argv[1:]
+    res["command"] = " ".join(["python -m mjxmocap.physics.evaluate", *args])
+    os.makedirs(os.path.dirname(a.out), exist_ok=True)
+    with open(a.out, "w") as f:
+        json.dump(res, f, indent=2)
+    print("wrote", a.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
