@@ -78,7 +78,23 @@ def test_qpos_round_trip(spec):
     rm = rot.axis_angle_to_matrix(jnp.asarray(aa))
     q = hu.qpos_from_pose(spec, rm, jnp.zeros((6, 3)))
     rm2, _ = hu.pose_from_qpos(spec, q)
-    np.testing.assert_allclose(rm2, rm, atol=1e-5)
+    # float32 arcsin near a chart's +-90 deg costs ~1e-5.
+    np.testing.assert_allclose(rm2, rm, atol=5e-5)
+
+
+def test_large_knee_and_hip_flexion_stay_on_their_hinges(spec):
+    # Deep squat: knees 130 deg, hips -120 deg about y. With y as the first
+    # hinge (EULER_ORDER) the angles land on the y hinges, inside the ranges.
+    rm = np.broadcast_to(np.eye(3), (24, 3, 3)).copy()
+    for n, a in (("l_knee", 130), ("r_knee", 130), ("l_hip", -120), ("r_hip", -120)):
+        rm[sk.JOINT_ID[n]] = np.asarray(rot.euler_to_matrix(jnp.array([0.0, np.deg2rad(a), 0.0]), "xyz"))
+    q = np.asarray(hu.qpos_from_pose(spec, jnp.asarray(rm, jnp.float32), jnp.zeros(3)))
+    for n, a in (("l_knee", 130), ("l_hip", -120)):
+        adr = spec.hinge_qpos_adr[sk.JOINT_ID[n] - 1]
+        np.testing.assert_allclose(q[adr], [0.0, np.deg2rad(a), 0.0], atol=1e-4)
+    lo, hi = spec.hinge_range[..., 0], spec.hinge_range[..., 1]
+    ang = q[spec.hinge_qpos_adr]
+    assert np.all((ang >= lo - 1e-6) & (ang <= hi + 1e-6))
 
 
 def test_pd_holds_rest_pose_mujoco_c(spec):

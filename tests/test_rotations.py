@@ -68,3 +68,20 @@ def test_6d_gram_schmidt_orthonormalises():
 def test_gradients_finite_at_identity(fn, x):
     g = jax.grad(lambda v: jnp.sum(fn(v) ** 2))(x)
     assert np.all(np.isfinite(g))
+
+
+@pytest.mark.parametrize("order", ["xyz", "yxz", "zxy", "xzy", "yzx", "zyx"])
+def test_euler_orders_compose_and_invert(order):
+    e = jnp.array([0.7, -0.4, 1.9])
+    axes = {"x": rot._rx, "y": rot._ry, "z": rot._rz}
+    expect = axes[order[0]](e[0]) @ axes[order[1]](e[1]) @ axes[order[2]](e[2])
+    np.testing.assert_allclose(rot.euler_to_matrix(e, order), expect, atol=1e-6)
+    np.testing.assert_allclose(rot.matrix_to_euler(expect, order), e, atol=1e-5)
+    with pytest.raises(ValueError):
+        rot.euler_to_matrix(e, "xxy")
+
+
+def test_knee_flexion_beyond_90_degrees_stays_on_its_axis():
+    # 120 deg about y with order yxz is the first angle: no chart flip.
+    r = rot._ry(jnp.array(np.deg2rad(120.0)))
+    np.testing.assert_allclose(rot.matrix_to_euler(r, "yxz"), [np.deg2rad(120.0), 0, 0], atol=1e-5)

@@ -11,6 +11,14 @@ toes, sphere head), with segment masses from de Leva (1996) scaled to the
 shape's total mass. Contacts are explicit pairs: every body geom against the
 floor, plus the few self-collisions that really happen (legs by default).
 Position actuators (PD servos) drive every hinge with per-joint gains.
+
+Optional mesh-hull variant: ``build(config, hulls=...)`` with per-part convex
+hulls (see :func:`mjxmocap.body.hulls.part_hulls`) replaces a body's
+primitive by its hulls, as mesh geoms ``<joint>_geom``, ``<joint>_geom1``...
+sharing the body's mass, each with its own floor pair (self pairs take every
+geom of both bodies). The feet (``KEEP_PRIMITIVE``) stay boxes even then:
+sole contact, the rest-pose sole height and the penetration metrics
+(``foot_geom_ids``, read as box half-sizes) rely on flat box soles.
 """
 
 from __future__ import annotations
@@ -25,6 +33,8 @@ from ml_collections import ConfigDict
 from mjxmocap.body import skeleton as sk
 
 AXES = ("x", "y", "z")
+# Bodies that keep their primitive box geoms even with hulls (see module doc).
+KEEP_PRIMITIVE = ("l_ankle", "r_ankle", "l_foot", "r_foot")
 NUM_HINGES = 3 * (sk.NUM_JOINTS - 1)  # 69
 QPOS_SIZE = 7 + NUM_HINGES  # 76
 QVEL_SIZE = 6 + NUM_HINGES  # 75
@@ -68,6 +78,18 @@ GAINS = {
     "spine1": (1000, 100), "spine2": (1000, 100), "spine3": (1000, 100),
     "neck": (500, 50), "head": (500, 50), "l_collar": (500, 50), "l_shoulder": (500, 50),
     "l_elbow": (500, 50), "l_wrist": (300, 30), "l_hand": (300, 30),
+}  # fmt: skip
+
+
+# Hinge order per joint (intrinsic Euler order of the three hinges). The
+# middle angle of an Euler chart is confined to +-90 deg, so it must be the
+# axis with the smallest range: knees bend 165 deg and hips flex 145 deg about
+# y, so legs, spine and head use y-x-z; elbows bend about z and twist about
+# the forearm (y), so z-x-y; shoulders, collars and wrists keep x-y-z.
+EULER_ORDER = {
+    "l_hip": "yxz", "l_knee": "yxz", "l_ankle": "yxz", "l_foot": "yxz",
+    "spine1": "yxz", "spine2": "yxz", "spine3": "yxz", "neck": "yxz", "head": "yxz",
+    "l_collar": "xyz", "l_shoulder": "xyz", "l_elbow": "zxy", "l_wrist": "xyz", "l_hand": "xyz",
 }  # fmt: skip
 
 
@@ -215,9 +237,29 @@ def _self_pairs(mode: str) -> list[tuple[str, str]]:
     raise ValueError(f"self_collision must be 'none', 'legs' or 'limbs', got {mode!r}")
 
 
-def build_xml(config: ConfigDict | None = None) -> str:
-    """The MJCF text of the humanoid for ``config`` (see :func:`default_config`)."""
+def _check_hulls(hulls) -> list[list[np.ndarray]]:
+    """Hulls as 24 lists of [n, 3] float arrays, or ValueError."""
+    if len(hulls) != sk.NUM_JOINTS:
+        raise ValueError(f"hulls must have one list per joint ({sk.NUM_JOINTS}), got {len(hulls)}")
+    out = []
+    for name, parts in zip(sk.JOINT_NAMES, hulls, strict=True):
+        arrs = [np.asarray(p, np.float64) for p in parts]
+        for a in arrs:
+            if a.ndim != 2 or a.shape[1] != 3 or len(a) < 4 or not np.all(np.isfinite(a)):
+                raise ValueError(f"hull of {name} must be finite [n >= 4, 3] vertices, got shape {a.shape}")
+        out.append(arrs)
+    return out
+
+
+def build_xml(config: ConfigDict | None = None, hulls: list | None = None) -> str:
+    """The MJCF text of the humanoid for ``config`` (see :func:`default_config`).
+
+    ``hulls``: optional 24 lists of [n, 3] convex-hull vertices in each body's
+    frame (from :func:`mjxmocap.body.hulls.part_hulls`); a non-empty list
+    replaces that body's primitive geom, except for ``KEEP_PRIMITIVE``.
+    """
     c = config or default_config()
+    hulls = None if hulls is None else _check_hulls(hulls)
     shape = sk.validate_shape(c.shape)
     off = sk.scaled_offsets(shape)
     k = sk.body_scale(shape)
@@ -250,6 +292,7 @@ def build_xml(config: ConfigDict | None = None) -> str:
     ET.SubElement(world, "geom", name="floor", type="plane", size="0 0 0.05", material="grid")
 
     bodies: dict[int, ET.Element] = {}
+    geom_names: dict[str, list[str]] = {}
     for j, name in enumerate(sk.JOINT_NAMES):
         parent_el = world if j == 0 else bodies[int(sk.PARENTS[j])]
         pos = rest[0] if j == 0 else off[j]
@@ -258,21 +301,31 @@ def build_xml(config: ConfigDict | None = None) -> str:
         if j == 0:
             ET.SubElement(b, "freejoint", name="root")
         else:
-            for a, axis in enumerate(AXES):
+            for axis in EULER_ORDER[_left(name)]:
+                a = AXES.index(axis)
                 lo, hi = np.deg2rad(ranges[j, a])
                 ET.SubElement(b, "joint", name=f"{name}_{axis}", type="hinge", axis=_fmt(np.eye(3)[a]),
                               range=f"{lo:.6g} {hi:.6g}")  # fmt: skip
-        geoms = _geoms_for(name, off, k, rest)
+        if hulls is not None and hulls[j] and name not in KEEP_PRIMITIVE:
+            geoms = []
+            for hi, verts in enumerate(hulls[j]):
+                ET.SubElement(asset, "mesh", name=f"{name}_hull{hi}", vertex=_fmt(verts.reshape(-1)))
+                geoms.append(("mesh", {"mesh": f"{name}_hull{hi}"}))
+        else:
+            geoms = _geoms_for(name, off, k, rest)
         m = MASS_FRACTION[_left(name)] * mass_total / len(geoms)
-        for gi, (gtype, attrs) in enumerate(geoms):
-            ET.SubElement(b, "geom", name=f"{name}_geom{gi}" if gi else f"{name}_geom", type=gtype, mass=f"{m:.6g}",
-                          **attrs)  # fmt: skip
+        geom_names[name] = [f"{name}_geom{gi}" if gi else f"{name}_geom" for gi in range(len(geoms))]
+        for gname, (gtype, attrs) in zip(geom_names[name], geoms, strict=True):
+            ET.SubElement(b, "geom", name=gname, type=gtype, mass=f"{m:.6g}", **attrs)
 
     contact = ET.SubElement(root, "contact")
     for name in sk.JOINT_NAMES:
-        ET.SubElement(contact, "pair", geom1="floor", geom2=f"{name}_geom")
+        for g in geom_names[name]:
+            ET.SubElement(contact, "pair", geom1="floor", geom2=g)
     for a, b in _self_pairs(c.self_collision):
-        ET.SubElement(contact, "pair", geom1=f"{a}_geom", geom2=f"{b}_geom")
+        for ga in geom_names[a]:
+            for gb in geom_names[b]:
+                ET.SubElement(contact, "pair", geom1=ga, geom2=gb)
 
     act = ET.SubElement(root, "actuator")
     for j, name in enumerate(sk.JOINT_NAMES[1:], start=1):
@@ -289,10 +342,10 @@ def build_xml(config: ConfigDict | None = None) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
-def build(config: ConfigDict | None = None) -> HumanoidSpec:
-    """Compile the humanoid and resolve every name to ids once."""
+def build(config: ConfigDict | None = None, hulls: list | None = None) -> HumanoidSpec:
+    """Compile the humanoid (optionally with mesh hulls, see :func:`build_xml`) and resolve names to ids once."""
     c = config or default_config()
-    xml = build_xml(c)
+    xml = build_xml(c, hulls)
     model = mujoco.MjModel.from_xml_string(xml)
     body_ids = np.array([model.body(n).id for n in sk.JOINT_NAMES], dtype=np.int32)
     hq = np.zeros((sk.NUM_JOINTS - 1, 3), np.int32)
@@ -319,22 +372,60 @@ def build(config: ConfigDict | None = None) -> HumanoidSpec:
     )  # fmt: skip
 
 
+def _orders():
+    """Per non-root joint: its Euler order, and the axis slot of each angle."""
+    orders = [EULER_ORDER[_left(n)] for n in sk.JOINT_NAMES[1:]]
+    slots = np.array([[AXES.index(ax) for ax in o] for o in orders], np.int32)  # [23, 3]
+    return orders, slots
+
+
+def _local_to_angles(rotmats_local):
+    """[..., 23, 3, 3] -> hinge angles [..., 23, 3] in x/y/z slots."""
+    import jax.numpy as jnp
+
+    from mjxmocap.body import rotations as rot
+
+    orders, slots = _orders()
+    out = jnp.zeros(rotmats_local.shape[:-2] + (3,), rotmats_local.dtype)
+    for order in sorted(set(orders)):
+        js = np.array([j for j, o in enumerate(orders) if o == order])
+        e = rot.matrix_to_euler(rotmats_local[..., js, :, :], order)  # angles in chart order
+        out = out.at[..., js[:, None], slots[js]].set(e)
+    return out
+
+
+def _angles_to_local(angles):
+    """Hinge angles [..., 23, 3] (x/y/z slots) -> local rotations [..., 23, 3, 3]."""
+    import jax.numpy as jnp
+
+    from mjxmocap.body import rotations as rot
+
+    orders, slots = _orders()
+    out = jnp.zeros(angles.shape[:-1] + (3, 3), angles.dtype)
+    for order in sorted(set(orders)):
+        js = np.array([j for j, o in enumerate(orders) if o == order])
+        e = angles[..., js[:, None], slots[js]]
+        out = out.at[..., js, :, :].set(rot.euler_to_matrix(e, order))
+    return out
+
+
 def qpos_from_pose(spec: HumanoidSpec, rotmats, root_trans):
     """MuJoCo qpos [..., 76] from local rotations [..., 24, 3, 3] and root [..., 3].
 
-    Hinge angles are the intrinsic xyz Euler angles of each local rotation;
-    poses outside the Euler chart (|y| > 90 deg) get an equivalent triple.
+    Hinge angles are each joint's Euler angles in its hinge order
+    (EULER_ORDER); the middle angle's chart is +-90 deg, which the orders keep
+    on small-range axes.
     """
     import jax.numpy as jnp
 
     from mjxmocap.body import rotations as rot
 
     quat = rot.matrix_to_quat(rotmats[..., 0, :, :])
-    euler = rot.matrix_to_euler_xyz(rotmats[..., 1:, :, :])  # [..., 23, 3]
+    angles = _local_to_angles(rotmats[..., 1:, :, :])  # [..., 23, 3]
     batch = root_trans.shape[:-1]
     qpos = jnp.zeros((*batch, spec.model.nq), root_trans.dtype)
     qpos = qpos.at[..., 0:3].set(root_trans).at[..., 3:7].set(quat)
-    return qpos.at[..., jnp.asarray(spec.hinge_qpos_adr.reshape(-1))].set(euler.reshape(*batch, -1))
+    return qpos.at[..., jnp.asarray(spec.hinge_qpos_adr.reshape(-1))].set(angles.reshape(*batch, -1))
 
 
 def pose_from_qpos(spec: HumanoidSpec, qpos):
@@ -345,6 +436,6 @@ def pose_from_qpos(spec: HumanoidSpec, qpos):
 
     root = qpos[..., 0:3]
     r0 = rot.quat_to_matrix(qpos[..., 3:7])
-    euler = qpos[..., jnp.asarray(spec.hinge_qpos_adr)]  # [..., 23, 3]
-    rl = rot.euler_xyz_to_matrix(euler)
+    angles = qpos[..., jnp.asarray(spec.hinge_qpos_adr)]  # [..., 23, 3]
+    rl = _angles_to_local(angles)
     return jnp.concatenate([r0[..., None, :, :], rl], axis=-3), root

@@ -207,3 +207,31 @@ def identity_rot6d(shape: tuple[int, ...] = ()) -> jax.Array:
 def heading_angle(mat: jax.Array) -> jax.Array:
     """Yaw (about +z) of a body's forward axis (+x), [..., 3, 3] -> [...]."""
     return jnp.arctan2(mat[..., 1, 0], mat[..., 0, 0])
+
+
+_AXIS_INDEX = {"x": 0, "y": 1, "z": 2}
+_EVEN_ORDERS = ("xyz", "yzx", "zxy")
+
+
+def _order_perm(order: str):
+    if sorted(order) != ["x", "y", "z"]:
+        raise ValueError(f"Euler order must be a permutation of 'xyz', got {order!r}")
+    p = jnp.zeros((3, 3)).at[jnp.arange(3), jnp.array([_AXIS_INDEX[a] for a in order])].set(1.0)
+    return p, (1.0 if order in _EVEN_ORDERS else -1.0)
+
+
+def euler_to_matrix(e: jax.Array, order: str = "xyz") -> jax.Array:
+    """Intrinsic Tait-Bryan angles: R = R_order[0](e0) R_order[1](e1) R_order[2](e2).
+
+    Relabelling the axes with the permutation P (P e_order[k] = e_k) turns the
+    product into Rx Ry Rz; an odd permutation is a reflection, which flips the
+    sense of every rotation: R = P^T Rx(s e0) Ry(s e1) Rz(s e2) P, s = +-1.
+    """
+    p, s = _order_perm(order)
+    return p.T @ euler_xyz_to_matrix(s * e) @ p
+
+
+def matrix_to_euler(mat: jax.Array, order: str = "xyz") -> jax.Array:
+    """Inverse of :func:`euler_to_matrix`; the middle angle lies in [-pi/2, pi/2]."""
+    p, s = _order_perm(order)
+    return s * matrix_to_euler_xyz(p @ mat @ p.T)
