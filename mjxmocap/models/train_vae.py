@@ -16,7 +16,6 @@ metrics); ``--resume`` continues from it with the same data stream.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import os
 import time
@@ -29,6 +28,7 @@ import numpy as np
 import optax
 from flax import serialization, struct
 
+from mjxmocap.config import apply_overrides, load_config_file  # noqa: F401 (re-exported)
 from mjxmocap.eval import metrics as mt
 from mjxmocap.models import vae as vaelib
 from mjxmocap.motion.bank import MotionBank
@@ -40,36 +40,6 @@ CKPT_NAME = "vae_latest.msgpack"
 
 # Same file / override conventions as physics.train, kept here so this entry
 # point does not import brax and MJX.
-def load_config_file(path: str) -> ml_collections.ConfigDict:
-    spec = importlib.util.spec_from_file_location("_mjxmocap_cfg", path)
-    if spec is None or spec.loader is None:
-        raise ValueError(f"cannot load config file {path!r}")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.get_config()
-
-
-def apply_overrides(cfg: ml_collections.ConfigDict, overrides: list[str]) -> ml_collections.ConfigDict:
-    """Dotted overrides ``key.sub=value``, the value cast to the existing entry's type."""
-    cfg = cfg.copy_and_resolve_references()
-    for item in overrides:
-        if "=" not in item:
-            raise ValueError(f"override {item!r} must look like key.sub=value")
-        key, val = item.split("=", 1)
-        *path, leaf = key.split(".")
-        node = cfg
-        for p in path:
-            node = node[p]
-        old = node[leaf]
-        if isinstance(old, bool):
-            node[leaf] = val.lower() in ("1", "true", "yes")
-        elif isinstance(old, int | float):
-            node[leaf] = type(old)(float(val))
-        else:
-            node[leaf] = val
-    return cfg
-
-
 def default_config() -> ml_collections.ConfigDict:
     c = ml_collections.ConfigDict()
     c.model = vaelib.default_config().copy_and_resolve_references()

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import importlib.util
 import json
 import os
 import platform
@@ -32,6 +31,7 @@ from flax import serialization
 from ml_collections import ConfigDict
 
 from mjxmocap.body import humanoid as hu
+from mjxmocap.config import apply_overrides, load_config_file  # noqa: F401 (re-exported)
 from mjxmocap.physics import env as envlib
 from mjxmocap.physics import reference as reflib
 
@@ -133,31 +133,6 @@ def default_config() -> ConfigDict:
     c.ppo.num_eval_envs = 128
     c.seed = 0
     return c.lock()
-
-
-def load_config_file(path: str) -> ConfigDict:
-    spec = importlib.util.spec_from_file_location("_mjxmocap_cfg", path)
-    if spec is None or spec.loader is None:
-        raise ValueError(f"cannot load config file {path!r}")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.get_config()
-
-
-def apply_overrides(cfg: ConfigDict, overrides: list[str]) -> ConfigDict:
-    cfg = cfg.copy_and_resolve_references()
-    for item in overrides:
-        if "=" not in item:
-            raise ValueError(f"override {item!r} must look like key.sub=value")
-        key, val = item.split("=", 1)
-        node = cfg
-        *path, leaf = key.split(".")
-        for p in path:
-            node = node[p]
-        old = node[leaf]
-        node[leaf] = type(old)(float(val)) if isinstance(old, int | float) and not isinstance(old, bool) else (
-            val.lower() in ("1", "true", "yes") if isinstance(old, bool) else val)  # fmt: skip
-    return cfg
 
 
 def load_clips(cfg: ConfigDict):

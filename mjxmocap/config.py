@@ -1,0 +1,41 @@
+"""Experiment config files and dotted overrides, shared by every trainer.
+
+Kept free of heavy imports (no brax / MJX) so any entry point can use it.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+
+import ml_collections
+
+
+def load_config_file(path: str) -> ml_collections.ConfigDict:
+    """``get_config()`` of a Python config file (experiments/*.py)."""
+    spec = importlib.util.spec_from_file_location("_mjxmocap_cfg", path)
+    if spec is None or spec.loader is None:
+        raise ValueError(f"cannot load config file {path!r}")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.get_config()
+
+
+def apply_overrides(cfg: ml_collections.ConfigDict, overrides: list[str]) -> ml_collections.ConfigDict:
+    """Dotted overrides ``key.sub=value``, the value cast to the existing entry's type."""
+    cfg = cfg.copy_and_resolve_references()
+    for item in overrides:
+        if "=" not in item:
+            raise ValueError(f"override {item!r} must look like key.sub=value")
+        key, val = item.split("=", 1)
+        *path, leaf = key.split(".")
+        node = cfg
+        for p in path:
+            node = node[p]
+        old = node[leaf]
+        if isinstance(old, bool):
+            node[leaf] = val.lower() in ("1", "true", "yes")
+        elif isinstance(old, int | float):
+            node[leaf] = type(old)(float(val))
+        else:
+            node[leaf] = val
+    return cfg
