@@ -9,7 +9,8 @@ from mjxmocap.physics import train
 
 def get_config():
     c = train.default_config().copy_and_resolve_references()
-    c.data.max_clips = 4
+    # Locomotion the PD servos nearly follow already: learning shows quickly.
+    c.data.include = ("humanoid3d_walk", "humanoid3d_run", "amp_humanoid_walk", "humanoid3d_long_walk1")
     c.data.mirror = False
     c.network.policy_hidden = (256, 256)
     c.network.value_hidden = (256, 256)

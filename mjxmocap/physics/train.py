@@ -110,6 +110,7 @@ def default_config() -> ConfigDict:
     c.data.mirror = True  # add left-right mirrored copies
     c.data.bank = ""  # "" = the shipped bank
     c.data.max_stance_height_mm = 40.0
+    c.data.include = ()  # clip names to keep; empty = every clip of the split
     c.network = ConfigDict()
     c.network.policy_hidden = (512, 512, 256)
     c.network.value_hidden = (512, 512, 256)
@@ -159,6 +160,8 @@ def load_clips(cfg: ConfigDict):
         # structure) cannot be tracked on a flat floor; the bank's stance
         # height tells them apart.
         if abs(info.get("stance_foot_height_mm", 0.0)) > lim:
+            continue
+        if cfg.data.include and info["name"] not in cfg.data.include:
             continue
         s0, n = int(arrays["clip_start"][i]), int(arrays["clip_len"][i])
         root, rm = np.asarray(arrays["root_trans"][s0 : s0 + n], np.float32), rm_all[s0 : s0 + n]
