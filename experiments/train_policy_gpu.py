@@ -21,4 +21,10 @@ def get_config():
     c.ppo.episode_length = 300
     c.ppo.num_evals = 12
     c.ppo.num_eval_envs = 512
+    # Measured on the H100: 321 s before the first update, 173 s of it the
+    # eval rollout's compile. Report training-episode metrics instead and
+    # evaluate with physics.evaluate after training.
+    c.ppo.run_evals = False
+    c.ppo.log_training_metrics = True
+    c.ppo.training_metrics_steps = 2_000_000
     return c.lock()

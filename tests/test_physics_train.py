@@ -66,6 +66,18 @@ def test_ppo_learns_reach_and_checkpoint_round_trips(tmp_path):
     assert float(a1[0]) < 0  # target is below: move down
 
 
+def test_training_episode_metrics_reach_progress_without_evals(tmp_path):
+    # The full-reset wrapper must leave the Episode wrapper's done flags alone,
+    # or no finished episode is ever counted (regression).
+    cfg = _cfg()
+    cfg.ppo.num_timesteps, cfg.ppo.run_evals = 2**13, False
+    cfg.ppo.log_training_metrics, cfg.ppo.training_metrics_steps = True, 2048
+    _, summary = train.train(cfg, str(tmp_path), env=Reach(), log=lambda *_: None)
+    rows = [h for h in summary["history"] if "episode/length" in h]
+    assert rows and all(r["episode/length"] == 20 for r in rows)
+    assert all(r["episode/sum_reward"] < 0 for r in rows)
+
+
 def test_overrides_and_config_errors(tmp_path):
     cfg = train.apply_overrides(train.default_config(), ["ppo.num_envs=8", "data.mirror=false"])
     assert cfg.ppo.num_envs == 8 and cfg.data.mirror is False

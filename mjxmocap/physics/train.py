@@ -56,6 +56,11 @@ def _ensure_device_put_replicated():
     jax.device_put_replicated = device_put_replicated
 
 
+# info entries the Episode wrapper (or this one) owns: a reset must not touch
+# them, or finished episodes would never be counted.
+_WRAPPER_INFO = ("steps", "truncation", "rng", "episode_done", "episode_metrics")
+
+
 class FullResetWrapper(brax_wrappers.Wrapper):
     """Auto-reset that calls ``env.reset`` with a fresh key on done.
 
@@ -85,7 +90,7 @@ class FullResetWrapper(brax_wrappers.Wrapper):
         # Episode-level info of the env comes from the fresh reset; the
         # wrappers' own counters (steps, truncation) are theirs to manage.
         for k in fresh.info:
-            if k in info and k not in ("steps", "truncation", "rng"):
+            if k in info and k not in _WRAPPER_INFO:
                 info[k] = where_done(fresh.info[k], info[k])
         info["rng"] = keys[:, 1]
         return state.replace(
@@ -132,6 +137,11 @@ def default_config() -> ConfigDict:
     c.ppo.max_grad_norm = 1.0
     c.ppo.num_evals = 10
     c.ppo.num_eval_envs = 128
+    # The separate eval rollout costs a compile of its own (173 s on the H100
+    # for 512 envs x 300 steps); training-episode metrics come for free.
+    c.ppo.run_evals = True
+    c.ppo.log_training_metrics = False
+    c.ppo.training_metrics_steps = 1_000_000
     c.seed = 0
     return c.lock()
 
@@ -262,12 +272,18 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         el = time.time() - t0
         row = {"step": int(step) + prior_steps, "wall_s": el,
                **{k: float(v) for k, v in metrics.items() if np.ndim(v) == 0}}  # fmt: skip
+        # Evaluation rows carry eval/*; training-episode rows (when evals are
+        # off to save their compile) carry episode/*.
+        src = "eval" if "eval/episode_reward" in row else "episode"
+        if src == "episode" and "episode/sum_reward" not in row:
+            return  # an evaluation slot with evals switched off: nothing to show
         history.append(row)
-        ep_len = row.get("eval/avg_episode_length", float("nan"))
-        err_mm = 1000 * row.get("eval/episode_mean_err", float("nan")) / max(ep_len, 1)
-        log(f"[{el:7.1f}s] steps {row['step']:>11,}  sps {row.get('training/sps', 0):9.0f}  "
-            f"reward {row.get('eval/episode_reward', float('nan')):8.2f}  ep_len {ep_len:6.1f}  "
-            f"mean_err {err_mm:6.1f} mm")  # fmt: skip
+        ep_len = row.get("eval/avg_episode_length", row.get("episode/length", float("nan")))
+        reward = row.get("eval/episode_reward", row.get("episode/sum_reward", float("nan")))
+        err_mm = 1000 * row.get(f"{src}/{'episode_' if src == 'eval' else ''}mean_err", float("nan")) / max(ep_len, 1)
+        sps = row.get("training/sps", row.get("episode/sps", 0.0))
+        log(f"[{el:7.1f}s] {src:7s} steps {row['step']:>11,}  sps {sps:9.0f}  reward {reward:8.2f}  "
+            f"ep_len {ep_len:6.1f}  mean_err {err_mm:6.1f} mm")  # fmt: skip
 
     def on_params(step, make_policy, params):
         meta = {**meta_base, "total_env_steps": int(step) + prior_steps, "wall_s": time.time() - t0,
@@ -284,7 +300,8 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         clipping_epsilon=float(p.clipping_epsilon), reward_scaling=float(p.reward_scaling),
         max_grad_norm=float(p.max_grad_norm), normalize_observations=True, num_evals=int(p.num_evals),
         num_eval_envs=int(p.num_eval_envs), network_factory=network_factory(cfg), seed=int(cfg.seed),
-        progress_fn=progress, policy_params_fn=on_params, restore_params=restore,
+        progress_fn=progress, policy_params_fn=on_params, restore_params=restore, run_evals=bool(p.run_evals),
+        log_training_metrics=bool(p.log_training_metrics), training_metrics_steps=int(p.training_metrics_steps),
     )  # fmt: skip
     summary = {**meta_base, "total_env_steps": (history[-1]["step"] if history else prior_steps),
                "wall_s": time.time() - t0, "history": history}  # fmt: skip
