@@ -36,3 +36,18 @@ train-policy: $(STAMP)
 
 bench-sim: $(STAMP)
 	$(PY) -m experiments.bench_sim
+
+.PHONY: train-vae train-diffusion
+# CPU configs by default; on the GPU:
+#   make train-vae VAE_CONFIG=experiments/vae_gpu.py
+#   make train-diffusion DIFFUSION_CONFIG=experiments/denoiser_gpu.py VAE_OUT=runs/vae
+VAE_CONFIG ?= experiments/vae_cpu.py
+VAE_OUT ?= runs/vae_cpu
+DIFFUSION_CONFIG ?= experiments/denoiser_cpu.py
+DIFFUSION_OUT ?= runs/denoiser_cpu
+train-vae: $(STAMP)
+	PYTHONUNBUFFERED=1 $(PY) -m mjxmocap.models.train_vae --config $(VAE_CONFIG) --out $(VAE_OUT)
+
+train-diffusion: $(STAMP)
+	PYTHONUNBUFFERED=1 $(PY) -m mjxmocap.models.train_denoiser --config $(DIFFUSION_CONFIG) \
+		--vae $(VAE_OUT)/vae_latest.msgpack --out $(DIFFUSION_OUT)
