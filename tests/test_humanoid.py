@@ -115,6 +115,12 @@ def test_config_variants_compile(mode):
     c.shape = (1.85, 1.05, 1.1, 1.0, 90.0)
     s = hu.build(c)
     assert s.model.npair == s.model.ngeom - 1 + len(hu._self_pairs(mode))
+    c.solver = "cg"
+    assert hu.build(c).model.opt.solver == mujoco.mjtSolver.mjSOL_CG
+    c.solver = "simplex"
+    with pytest.raises(ValueError, match="solver"):
+        hu.build(c)
+    c.solver = "newton"
     with pytest.raises(ValueError, match="self_collision"):
         c.self_collision = "all"
         hu.build(c)

@@ -270,9 +270,13 @@ def build_xml(config: ConfigDict | None = None, hulls: list | None = None) -> st
 
     root = ET.Element("mujoco", model="mjxmocap_humanoid")
     ET.SubElement(root, "compiler", angle="radian", autolimits="true")
-    jac = {"dense": "dense", "sparse": "sparse", "auto": "auto"}[c.jacobian]
+    solvers = {"newton": "Newton", "cg": "CG", "pgs": "PGS"}
+    if c.solver.lower() not in solvers or c.jacobian not in ("dense", "sparse", "auto"):
+        raise ValueError(f"solver must be one of {sorted(solvers)} and jacobian dense/sparse/auto, "
+                         f"got {c.solver!r} / {c.jacobian!r}")  # fmt: skip
+    jac = c.jacobian
     opt = ET.SubElement(
-        root, "option", timestep=f"{1.0 / c.sim_hz:.8g}", integrator=c.integrator, solver=c.solver.capitalize(),
+        root, "option", timestep=f"{1.0 / c.sim_hz:.8g}", integrator=c.integrator, solver=solvers[c.solver.lower()],
         iterations=str(c.iterations), ls_iterations=str(c.ls_iterations), jacobian=jac, cone=c.cone,
     )  # fmt: skip
     ET.SubElement(opt, "flag", eulerdamp="disable")
