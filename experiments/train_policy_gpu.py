@@ -1,8 +1,10 @@
 """Full policy training on one GPU (H100): all train clips + mirrors.
 
-Thousands of envs (PHC's success fell sharply below ~3K), wide MLPs, lr 3e-4
-with observation normalisation. Run in <= 9-minute resumable chunks on the
-lent machine (see README: GPU plan).
+Thousands of envs (PHC's success fell sharply below ~3K), lr 3e-4 with
+observation normalisation. Run in <= 9-minute resumable chunks on the lent
+machine (see README: GPU plan): the run is cut by ``timeout`` and resumes
+from the newest checkpoint, so num_timesteps is a ceiling, not a plan, and
+checkpoints come often (every num_timesteps / num_evals steps).
 """
 
 from mjxmocap.physics import train
@@ -10,16 +12,22 @@ from mjxmocap.physics import train
 
 def get_config():
     c = train.default_config().copy_and_resolve_references()
-    c.network.policy_hidden = (1024, 512, 256)
+    # The policy ships in assets/ (about 4 MB at these sizes); the value
+    # network only lives in training checkpoints, so it can be wider.
+    c.network.policy_hidden = (512, 512, 256)
     c.network.value_hidden = (1024, 512, 256)
-    c.ppo.num_timesteps = 60_000_000
+    c.ppo.num_timesteps = 400_000_000
     c.ppo.num_envs = 4096
-    c.ppo.batch_size = 2048
-    c.ppo.num_minibatches = 32
+    # One 20-step unroll per env per update (256 x 16 = 4096 sequences,
+    # 82k env steps), 4 epochs of 16 minibatches: many updates per simulated
+    # step, as mujoco_playground's humanoid configs do, because physics is
+    # the expensive part.
+    c.ppo.batch_size = 256
+    c.ppo.num_minibatches = 16
     c.ppo.unroll_length = 20
     c.ppo.num_updates_per_batch = 4
     c.ppo.episode_length = 300
-    c.ppo.num_evals = 12
+    c.ppo.num_evals = 100  # = checkpoints; every 4M steps
     c.ppo.num_eval_envs = 512
     # Measured on the H100: 321 s before the first update, 173 s of it the
     # eval rollout's compile. Report training-episode metrics instead and
