@@ -100,6 +100,43 @@ def build_reference(spec: hu.HumanoidSpec, clips, fps: float = 30.0) -> Referenc
     )  # fmt: skip
 
 
+def reference_from_motion(spec: hu.HumanoidSpec, rotmats: jax.Array, root_trans: jax.Array, fps: float = 30.0,
+                          offsets=None) -> Reference:  # fmt: skip
+    """Jittable :func:`build_reference` of ONE clip (rotmats [T, 24, 3, 3], root [T, 3]).
+
+    The same quantities as ``build_reference`` (tested against it), with
+    ``jnp`` operations only, so the capture pipeline can build the tracking
+    reference of an estimate inside its compiled program; vmap it over a
+    batch of windows. ``offsets`` [24, 3] defaults to the spec's skeleton.
+    """
+    rotmats = jnp.asarray(rotmats, jnp.float32)
+    root_trans = jnp.asarray(root_trans, jnp.float32)
+    n = root_trans.shape[0]
+    if offsets is None:
+        offsets = sk.scaled_offsets(spec.shape)
+    offsets = jnp.asarray(offsets, jnp.float32)
+    pos, grot = kin.forward_kinematics(rotmats, root_trans, offsets)
+    qpos = hu.qpos_from_pose(spec, rotmats, root_trans)
+    h = jnp.asarray(spec.hinge_qpos_adr.reshape(-1))
+    hd = jnp.asarray(spec.hinge_dof_adr.reshape(-1))
+    qpos = qpos.at[:, h].set(jnp.unwrap(qpos[:, h], axis=0))
+    nxt = jnp.minimum(jnp.arange(n) + 1, n - 1)
+    qvel = jnp.zeros((n, spec.model.nv), jnp.float32)
+    qvel = qvel.at[:, 0:3].set((qpos[nxt, 0:3] - qpos[:, 0:3]) * fps)
+    r0 = rotmats[:, 0]
+    qvel = qvel.at[:, 3:6].set(rot.matrix_to_axis_angle(jnp.einsum("tji,tjk->tik", r0, r0[nxt])) * fps)
+    qvel = qvel.at[:, hd].set(jnp.clip((qpos[nxt][:, h] - qpos[:, h]) * fps, -MAX_HINGE_SPEED, MAX_HINGE_SPEED))
+    vel = (pos[nxt] - pos) * fps
+    angvel = rot.matrix_to_axis_angle(jnp.einsum("t...ij,t...kj->t...ik", grot[nxt], grot)) * fps
+    # The last frame copies the one before it (as build_reference).
+    last = lambda a: a.at[n - 1].set(a[n - 2])  # noqa: E731
+    return Reference(
+        qpos=qpos, qvel=last(qvel), body_pos=pos, body_rot=grot, body_vel=last(vel), body_angvel=last(angvel),
+        clip_start=jnp.zeros((1,), jnp.int32), clip_len=jnp.full((1,), n, jnp.int32),
+        clip_of_frame=jnp.zeros((n,), jnp.int32), fps=float(fps),
+    )  # fmt: skip
+
+
 def standing_clip(num_frames: int = 90, shape=sk.DEFAULT_SHAPE):
     """A still, standing reference in the rest pose (tests, sanity checks)."""
     root = np.tile(sk.rest_positions(shape)[0], (num_frames, 1))

@@ -14,8 +14,9 @@ hands get identity there.
 
 No SMPL model file is used (we never ship or load one): the SourceMotion's
 positions are our skeleton's FK at ``shape`` (default DEFAULT_SHAPE), with
-the pelvis placed at ``trans + R_smpl @ PELVIS_REST_SMPL``, the neutral SMPL
-template's pelvis joint (betas shift it by a centimetre or so).
+the pelvis placed at ``trans + PELVIS_REST_SMPL``, the neutral SMPL
+template's pelvis joint J0 (betas shift it by a centimetre or so). SMPL turns
+the root about J0, so J0 itself is not rotated by the root orientation.
 """
 
 from __future__ import annotations
@@ -77,8 +78,7 @@ def _load(path: Path, shape, name) -> SourceMotion:
         local = smpl_to_local_rotmats(poses)
     except ValueError as e:
         raise ValueError(f"{path}: {e}") from None
-    r_root_smpl = Rotation.from_rotvec(poses[:, :3]).as_matrix()
-    pelvis = trans + r_root_smpl @ PELVIS_REST_SMPL
+    pelvis = trans + PELVIS_REST_SMPL
     offsets = sk.scaled_offsets(shape)
     pos, glob = forward_kinematics_np(local, pelvis, offsets, sk.PARENTS)
     return SourceMotion(

@@ -1,0 +1,295 @@
+"""Physics-guided capture: one pure function, compiled as a whole.
+
+    models, params = load_models(vae_path, denoiser_path, policy_path)
+    capture = make_capture(models, config)                 # static choices fixed here
+    out = jax.jit(capture)(params, key, kp2d, conf, camera)  # [B, NW, W, ...] windows of B clips
+
+For each window (VAE window length W, consecutive windows start ``stride``
+frames apart) and each clip of the batch, in one XLA program:
+
+1. features of the 2D detections (``vision.features.make_features``);
+2. VAE encode -> per-frame N(mu, sigma) over the camera-frame motion;
+3. reverse diffusion from a VAE sample, K = ``num_steps`` x0-predicting
+   steps (``models.denoiser``); the first K - s steps are kinematic;
+4. at the last s = ``physics_steps`` steps: the current x0 is converted from
+   the camera to the world frame (floor z = 0, gravity -z), turned into a
+   tracking reference (``reference_from_motion``), MJX humanoids are reset
+   on it and the tracking policy drives them over the window (``lax.scan``
+   over frames, policy vmapped over the batch of humanoids); the simulated
+   landmarks are projected, the confidence-weighted 2D reprojection loss is
+   differentiated w.r.t. them (``jax.grad``), frames whose tracking failed
+   get a zero gradient, and the TRACKED motion (not the raw x0) is re-noised
+   into the next step's input together with [features, gradient];
+5. after the last step the final x0 is tracked once more: that simulated
+   motion is the output.
+
+The guided steps and the final tracking run as one ``lax.scan`` of s + 1
+iterations, so the physics rollout appears once in the program (compile
+time on CPU), not s + 1 times.
+
+Long clips: windows are processed in order by a ``lax.scan`` whose carry is
+the humanoid's physical state. Window j starts its rollouts from the state
+that window j - 1's final tracking reached at window j's first frame
+(``stride`` frames into window j - 1), so the physical output is one
+continuous simulation; frames [j * stride, (j + 1) * stride) of the output
+come from window j, the rest of each window is context. The first window
+starts on its own reference. Choice: state carried (not blended).
+
+Ablations (``config.mode``, static): ``full`` (physics + gradient
+condition), ``no_grad`` (physics in the loop, zero gradient condition),
+``denoise`` (K kinematic steps, then post-hoc tracking), ``vae`` (one VAE
+sample, then post-hoc tracking).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+
+import jax
+import jax.numpy as jnp
+import ml_collections
+import numpy as np
+
+from mjxmocap.body import humanoid as hu
+from mjxmocap.body import kinematics as kin
+from mjxmocap.body import rotations as rot
+from mjxmocap.camera import Camera
+from mjxmocap.capture import track as tracklib
+from mjxmocap.models import denoiser as dn
+from mjxmocap.models import train_denoiser as td
+from mjxmocap.models import vae as vaelib
+from mjxmocap.physics import evaluate as peval
+from mjxmocap.physics import reference as reflib
+from mjxmocap.vision import features as feat
+
+MODES = ("full", "no_grad", "denoise", "vae")
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def default_config() -> ml_collections.ConfigDict:
+    c = ml_collections.ConfigDict()
+    c.mode = "full"
+    c.num_steps = 5  # K reverse steps (the paper's T = 5)
+    c.physics_steps = 2  # s: physics at the last s steps (t < 0.4 T)
+    c.stride = 32  # frames between window starts (window length = the VAE's)
+    c.deterministic = False  # DDIM-style re-noising instead of fresh VAE noise
+    c.fail_distance = 0.5  # m, mean body distance: tracking failed (UHC/PHC rule)
+    c.reset_on_fail = True
+    c.contact_height = 0.03  # m, sole within this of the floor = contact
+    c.min_depth = 0.3  # m, depth floor of the projection
+    return c.lock()
+
+
+@dataclasses.dataclass(frozen=True)
+class Models:
+    """Static side of the loaded models (configs, sizes, humanoid)."""
+
+    vae_cfg: ml_collections.ConfigDict
+    dn_cfg: ml_collections.ConfigDict
+    policy_cfg: ml_collections.ConfigDict
+    spec: hu.HumanoidSpec
+    obs_size: int
+    action_size: int
+    window: int
+    paths: dict
+
+
+def load_models(vae_path: str, denoiser_path: str, policy_path: str) -> tuple[Models, dict]:
+    """(Models, params {vae, denoiser, policy}) from shipped or trained checkpoints."""
+    for p in (vae_path, denoiser_path, policy_path):
+        if not os.path.exists(p) or not os.path.exists(os.path.splitext(p)[0] + ".json"):
+            raise ValueError(f"model file {p!r} (and its .json beside it) not found")
+    vae_cfg, vae_params = td.load_vae(vae_path)
+    dn_cfg, dn_params, _ = td.load_denoiser(denoiser_path)
+    pcfg, pparams, obs, act, _ = peval.load_policy(policy_path)
+    if int(dn_cfg.model.window) != int(vae_cfg.window):
+        raise ValueError(f"denoiser window {dn_cfg.model.window} != VAE window {vae_cfg.window}")
+    spec = hu.build(pcfg.env.humanoid)
+    models = Models(vae_cfg, dn_cfg, pcfg, spec, obs, act, int(vae_cfg.window),
+                    {"vae": vae_path, "denoiser": denoiser_path, "policy": policy_path})  # fmt: skip
+    return models, {"vae": vae_params, "denoiser": dn_params, "policy": pparams}
+
+
+def default_model_paths() -> dict:
+    """The shipped weights in assets/ (see assets/*/README.md)."""
+    with open(os.path.join(REPO, "assets", "weights.json")) as f:
+        rel = json.load(f)
+    return {k: os.path.join(REPO, v) for k, v in rel.items()}
+
+
+# ---------------------------------------------------------------------------
+# Sampler with physics at the last steps (scan form)
+# ---------------------------------------------------------------------------
+def guided_sample(apply, dparams, key, mu, sigma, feats, physics_fn, *, num_steps: int, physics_steps: int,
+                  train_steps: int, deterministic: bool = False, use_gradient: bool = True):  # fmt: skip
+    """Reverse diffusion whose last ``physics_steps`` inputs come through ``physics_fn``.
+
+    Same update and the same random draws as ``denoiser.make_sampler`` with
+    ``grad_fn = physics_fn`` (tested): ``physics_fn(x0 [B, T, 147]) ->
+    (grad [B, T, G], tracked x [B, T, 147], extra)``. Returns (final x0,
+    extra of the final tracking of it, per-step x0 [K, B, T, 147]).
+    """
+    K, s = int(num_steps), int(physics_steps)
+    if not 0 <= s < K:
+        raise ValueError(f"physics_steps must be in [0, num_steps), got {s} with num_steps {K}")
+    a = dn.make_schedule(K).alpha_bar
+    B, T = mu.shape[:2]
+    keys = jax.random.split(key, K + 1)
+    t_of = lambda k: jnp.full((B,), k * train_steps / K, jnp.float32)  # noqa: E731
+    g0 = jnp.zeros((B, T, dn.GRAD_DIM), mu.dtype)
+
+    def renoise(base, x_prev, x0_prev, k_prev, k, kkey):
+        if deterministic:
+            eps = (x_prev - jnp.sqrt(a_arr[k_prev]) * x0_prev) / jnp.sqrt(1.0 - a_arr[k_prev])
+        else:
+            eps = mu + sigma * jax.random.normal(kkey, mu.shape, mu.dtype)
+        return jnp.sqrt(a_arr[k]) * base + jnp.sqrt(1.0 - a_arr[k]) * eps
+
+    a_arr = jnp.asarray(a)
+    x = mu + sigma * jax.random.normal(keys[K], mu.shape, mu.dtype)
+    preds = []
+    for k in range(K, s, -1):  # kinematic steps K .. s+1
+        x0 = apply(dparams, x, t_of(k), feats, g0, mu)
+        preds.append(x0)
+        if k - 1 > s:
+            x = renoise(x0, x, x0, k, k - 1, keys[k - 1])
+
+    def body(carry, k):
+        x_prev, x0_prev = carry
+        g, base, extra = physics_fn(x0_prev)
+        g = g.reshape(B, T, -1) if use_gradient else jnp.zeros_like(g0)
+        kk = jnp.maximum(k, 0)
+        x = renoise(base, x_prev, x0_prev, k + 1, kk, jnp.asarray(keys)[kk])
+        # At k = 0 (the final tracking) the network's output is not used.
+        x0 = apply(dparams, x, jnp.full((B,), k * train_steps / K, jnp.float32), feats, g, mu)
+        return (x, x0), (x0, extra)
+
+    ks = jnp.arange(s, -1, -1)
+    (_, _), (x0s, extras) = jax.lax.scan(body, (x, x0), ks)
+    if s:
+        final = x0s[s - 1]
+        preds = preds + [x0s[i] for i in range(s)]
+    else:
+        final = x0
+    return final, jax.tree.map(lambda e: e[s], extras), jnp.stack(preds)
+
+
+# ---------------------------------------------------------------------------
+# The compiled capture
+# ---------------------------------------------------------------------------
+def make_capture(models: Models, config: ml_collections.ConfigDict | None = None):
+    """``capture(params, key, kp2d, conf, camera) -> dict`` (pure; jit it).
+
+    kp2d [B, NW, W, L, 2] px, conf [B, NW, W, L]: NW windows of W frames of
+    each of B clips (``window_batch`` makes them); camera: a Camera with a
+    leading [B] axis on every field (world frame: floor z = 0, z up).
+    Returns arrays with leading [B, NW, W]: ``x_kin`` (final kinematic
+    camera-frame motion), ``x_sim`` (the tracked motion, same layout),
+    ``qpos``, ``joints`` (simulated, world), ``success``, ``contacts``,
+    ``sole_height`` and ``loss_2d`` [B, NW] (reprojection loss of the
+    simulated landmarks).
+    """
+    c = default_config() if config is None else config
+    if c.mode not in MODES:
+        raise ValueError(f"mode {c.mode!r} is not one of {MODES}")
+    spec = models.spec
+    _, encode, _ = vaelib.make_vae(models.vae_cfg)
+    _, apply = dn.make_denoiser(models.dn_cfg.model)
+    offsets, lm_off = feat.default_offsets(np.asarray(spec.shape))
+    track = tracklib.make_tracker(models.policy_cfg, spec, models.obs_size, models.action_size,
+                                  fail_distance=c.fail_distance, reset_on_fail=c.reset_on_fail,
+                                  contact_height=c.contact_height)  # fmt: skip
+    fps = float(models.policy_cfg.env.control_hz)
+    K = int(c.num_steps)
+    s = 0 if c.mode in ("denoise", "vae") else int(c.physics_steps)
+    S = int(c.stride)
+    W = models.window
+    if not 1 <= S <= W - 2:
+        raise ValueError(f"stride must be in [1, window - 2] = [1, {W - 2}], got {S}")
+    loss2d = dn._projection_loss_window
+
+    def window_step(params, key, kp2d, conf, camera, start):
+        """One window of every clip: [B, W, ...] -> outputs, next start state."""
+        B = kp2d.shape[0]
+        feats = jax.vmap(feat.make_features)(kp2d, conf, camera)
+        mu, sigma = encode(params["vae"], feats)
+
+        def physics_fn(x):
+            root, r6 = jax.vmap(feat.motion_from_camera)(x, camera)
+            rm = rot.rot6d_to_matrix(r6)
+            ref = jax.vmap(lambda r, t: reflib.reference_from_motion(spec, r, t, fps, offsets))(rm, root)
+            tr = jax.vmap(track, in_axes=(None, 0, 0))(params["policy"], ref, start)
+            lms = kin.landmarks_from_joints(tr.body_pos, tr.body_rot, lm_off)  # world [B, W, L, 3]
+            lms_c = jnp.einsum("bij,btlj->btli", camera.R, lms) + camera.t[:, None, None, :]
+            grad = jax.vmap(jax.grad(loss2d), in_axes=(0, 0, 0, 0, None))(lms_c, kp2d, conf, camera, c.min_depth)
+            grad = grad * tr.success[..., None, None]
+            rm_sim, root_sim = hu.pose_from_qpos(spec, tr.qpos)
+            x_sim = jax.vmap(feat.motion_to_camera)(root_sim, rot.matrix_to_rot6d(rm_sim), camera)
+            loss = jax.vmap(loss2d, in_axes=(0, 0, 0, 0, None))(lms_c, kp2d, conf, camera, c.min_depth)
+            return grad.reshape(B, W, -1), x_sim, (tr, x_sim, loss)
+
+        if c.mode == "vae":
+            x_kin = vaelib.sample(key, mu, sigma)
+            _, _, (tr, x_sim, loss) = physics_fn(x_kin)
+        else:
+            x_kin, (tr, x_sim, loss), _ = guided_sample(
+                apply, params["denoiser"], key, mu, sigma, feats, physics_fn, num_steps=K, physics_steps=s,
+                train_steps=int(models.dn_cfg.model.steps), deterministic=bool(c.deterministic),
+                use_gradient=c.mode == "full",
+            )  # fmt: skip
+        nxt = (tr.qpos[:, S], tr.qvel[:, S], jnp.ones((B,), bool))
+        out = {"x_kin": x_kin, "x_sim": x_sim, "qpos": tr.qpos, "joints": tr.body_pos, "success": tr.success,
+               "contacts": tr.contacts, "sole_height": tr.sole_height, "loss_2d": loss}  # fmt: skip
+        return out, nxt
+
+    def capture(params, key, kp2d, conf, camera: Camera):
+        B, NW = kp2d.shape[:2]
+        if kp2d.shape[2] != W:
+            raise ValueError(f"windows must have the VAE's {W} frames, got {kp2d.shape[2]}")
+        nq, nv = spec.model.nq, spec.model.nv
+        start = (jnp.zeros((B, nq)), jnp.zeros((B, nv)), jnp.zeros((B,), bool))
+
+        def body(carry, inp):
+            start, key = carry
+            key, k = jax.random.split(key)
+            kp, cf = inp
+            out, nxt = window_step(params, k, kp, cf, camera, start)
+            return (nxt, key), out
+
+        xs = (jnp.swapaxes(kp2d, 0, 1), jnp.swapaxes(conf, 0, 1))
+        _, out = jax.lax.scan(body, (start, key), xs)
+        return jax.tree.map(lambda a: jnp.swapaxes(a, 0, 1), out)
+
+    return capture
+
+
+# ---------------------------------------------------------------------------
+# Windows of a clip and their stitching (host side)
+# ---------------------------------------------------------------------------
+def num_windows(num_frames: int, window: int, stride: int) -> int:
+    """Windows needed so that window j's frames [j*stride, (j+1)*stride) (the last: all) cover the clip."""
+    if num_frames <= window:
+        return 1
+    return 1 + math.ceil((num_frames - window) / stride)
+
+
+def window_batch(kp2d: np.ndarray, conf: np.ndarray, window: int, stride: int) -> tuple[np.ndarray, np.ndarray]:
+    """[T, L, 2], [T, L] -> [NW, W, L, 2], [NW, W, L]; frames past the end repeat the last one with conf 0."""
+    T = kp2d.shape[0]
+    nw = num_windows(T, window, stride)
+    total = (nw - 1) * stride + window
+    idx = np.minimum(np.arange(total), T - 1)
+    kp, cf = kp2d[idx], conf[idx].copy()
+    cf[T:] = 0.0
+    wi = np.arange(nw)[:, None] * stride + np.arange(window)[None]
+    return kp[wi], cf[wi]
+
+
+def stitch(arr: np.ndarray, num_frames: int, stride: int) -> np.ndarray:
+    """[NW, W, ...] window outputs -> [T, ...]: window j gives frames [j*stride, (j+1)*stride), the last the rest."""
+    nw, W = arr.shape[:2]
+    parts = [arr[j, :stride] for j in range(nw - 1)] + [arr[nw - 1]]
+    return np.concatenate(parts)[:num_frames]

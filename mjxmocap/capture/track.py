@@ -1,0 +1,121 @@
+"""Physics tracking of an estimated motion inside the compiled capture step.
+
+``make_tracker`` returns ``track(policy_params, ref, start) -> Tracked``: one
+MJX humanoid follows one window's reference (a :class:`Reference` built from
+the current estimate with ``reference_from_motion``) with the trained
+tracking policy, as a ``lax.scan`` over the window's frames. vmap it over a
+batch of windows / hypotheses: the policy then runs vmapped over the batch
+of MJX humanoids.
+
+Start state: the reference's first frame (qpos, qvel), or a carried state
+(``start``: qpos, qvel, use flag) from the previous window of the same clip.
+
+Failure handling (METHOD_NOTES step 4): a frame counts as failed when the
+mean body distance to the reference exceeds ``fail_distance`` (the UHC/PHC
+0.5 m rule) or the state is not finite. With ``reset_on_fail`` the humanoid
+is then re-initialised on the reference at that frame (PhysDiff's reset), so
+one fall does not ruin the rest of the window; the frame is flagged
+(``success`` False) and the capture step zeroes its gradient condition.
+
+Contacts: a foot is in contact when the lowest point of its sole boxes is
+within ``contact_height`` of the floor (z = 0).
+"""
+
+from __future__ import annotations
+
+import copy
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax.envs import base as brax_base
+from flax import struct
+from mujoco import mjx
+
+from mjxmocap.physics import env as envlib
+from mjxmocap.physics import reference as reflib
+from mjxmocap.physics import train as trainlib
+
+
+@struct.dataclass
+class Tracked:
+    qpos: jax.Array  # [W, nq] simulated state per frame (frame 0 = start state)
+    qvel: jax.Array  # [W, nv]
+    body_pos: jax.Array  # [W, 24, 3] world
+    body_rot: jax.Array  # [W, 24, 3, 3] world
+    success: jax.Array  # [W] bool: tracking held at this frame
+    contacts: jax.Array  # [W, 2] bool: left, right foot on the floor
+    sole_height: jax.Array  # [W, 2] m, lowest sole point per foot
+
+
+def sole_lowest(spec, geom_xpos: jax.Array, geom_xmat: jax.Array) -> jax.Array:
+    """Lowest z of each foot box [..., 4] (l_ankle, r_ankle, l_foot, r_foot) from geom poses."""
+    ids = np.asarray(spec.foot_geom_ids)
+    half = jnp.asarray(spec.model.geom_size[ids])  # [4, 3]
+    z = geom_xpos[..., ids, 2]
+    rz = geom_xmat[..., ids, 2, :]  # third row: world z of each box axis
+    return z - jnp.sum(jnp.abs(rz) * half, -1)
+
+
+def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_distance: float = 0.5,
+                 reset_on_fail: bool = True, contact_height: float = 0.03):  # fmt: skip
+    """``track(policy_params, ref, start=None) -> Tracked`` for one window (see module doc).
+
+    ``policy_cfg``: the policy's training config (its env config is used,
+    with reference noise and reset noise off). ``start``: None or a tuple
+    (qpos [nq], qvel [nv], use [] bool).
+    """
+    ecfg = policy_cfg.env.copy_and_resolve_references()
+    ecfg.noise.enabled = False
+    ecfg.init_hinge_noise = 0.0
+    dummy = reflib.build_reference(spec, [reflib.standing_clip(4, spec.shape)], fps=ecfg.control_hz)
+    base_env = envlib.TrackingEnv(dummy, ecfg, spec)
+    if base_env.observation_size != obs_size:
+        raise ValueError(f"policy expects {obs_size} observations, the env gives {base_env.observation_size}")
+    mx = base_env._mx
+    zero = jnp.zeros((), jnp.float32)
+    metric_keys = ("r_pos", "r_rot", "r_vel", "r_angvel", "power", "mean_err", "max_err")
+
+    def state_at(env, qpos, qvel, frame):
+        data = mjx.forward(mx, mjx.make_data(mx).replace(qpos=qpos, qvel=qvel))
+        k0 = jax.random.PRNGKey(0)
+        info = {"frame": jnp.asarray(frame, jnp.int32), "clip": jnp.zeros((), jnp.int32), "noise_key": k0,
+                "noise_params": jnp.zeros(10), "rng": k0}  # fmt: skip
+        return brax_base.State(data, env._observe(data, info), zero, zero, {k: zero for k in metric_keys}, info)
+
+    def track(policy_params, ref: reflib.Reference, start=None) -> Tracked:
+        env = copy.copy(base_env)
+        env.ref = ref  # the env reads its reference by index: a traced one works
+        policy = trainlib.make_policy_fn(policy_cfg, policy_params, obs_size, action_size, deterministic=True)
+        q0, v0 = ref.qpos[0], ref.qvel[0]
+        if start is not None:
+            sq, sv, use = start
+            q0, v0 = jnp.where(use, sq, q0), jnp.where(use, sv, v0)
+        s0 = state_at(env, q0, v0, 0)
+
+        def measure(d, f, ok):
+            sole = sole_lowest(spec, d.geom_xpos, d.geom_xmat)
+            sole = jnp.stack([jnp.minimum(sole[0], sole[2]), jnp.minimum(sole[1], sole[3])])
+            body = np.asarray(spec.body_ids)
+            return Tracked(qpos=d.qpos, qvel=d.qvel, body_pos=d.xpos[body], body_rot=d.xmat[body], success=ok,
+                           contacts=sole < contact_height, sole_height=sole)  # fmt: skip
+
+        def body(s, _):
+            a, _ = policy(s.obs, jax.random.PRNGKey(0))
+            s1 = env.step(s, a)
+            f = s1.info["frame"]
+            d = s1.pipeline_state
+            dist = jnp.mean(jnp.linalg.norm(d.xpos[np.asarray(spec.body_ids)] - ref.body_pos[f], axis=-1))
+            finite = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
+            ok = finite & (dist <= fail_distance)
+            if reset_on_fail:
+                fresh = state_at(env, ref.qpos[f], ref.qvel[f], f)
+                s1 = jax.tree.map(lambda a_, b_: jnp.where(ok, a_, b_), s1, fresh)
+            return s1, measure(s1.pipeline_state, f, ok)
+
+        W = ref.qpos.shape[0]
+        _, rest = jax.lax.scan(body, s0, None, length=W - 1)
+        first = measure(s0.pipeline_state, 0, jnp.asarray(True))
+        return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
+
+    return track

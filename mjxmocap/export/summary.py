@@ -1,0 +1,140 @@
+"""Physical-plausibility numbers of a capture and their JSON file.
+
+Feet are read from joint centres, which sit above the sole (ankle ~8 cm, toe
+joint ~3 cm for the average adult). Each foot joint's *sole clearance* is its
+height above the floor minus its height above the floor in the rest pose
+(``skeleton.rest_positions(shape)``, feet flat): 0 when that part of a flat
+foot touches the floor, negative when it is under it. A foot's clearance is
+the lower of its ankle's and its toe joint's, so a heel strike and a push-off
+on the toes both read ~0 on contact.
+
+Metrics of :func:`motion_quality` (lengths in mm):
+
+- ``penetration_mean_mm`` / ``penetration_max_mm`` / ``penetration_share``:
+  per frame, depth = max(0, -lowest sole clearance of both feet);
+  mean over all frames (0 where nothing penetrates, as PhysDiff), max, and
+  share of frames deeper than 5 mm (``eval.metrics.ground_penetration``).
+- ``foot_sliding_mm``: mean horizontal displacement per frame of the foot
+  joints (ankle and toe) of a foot that is in contact in both frames of the
+  pair, pooled over both feet (``eval.metrics.foot_sliding`` with each foot's
+  contact as the mask). ``foot_sliding_left_mm`` / ``_right_mm`` per foot.
+- ``floating_mm``: mean lowest sole clearance (of both feet, clipped at 0) on
+  frames where at least one foot is labelled in contact: should be ~0; large
+  values mean the body hovers while the capture says it stands
+  (``eval.metrics.floating``).
+- ``airborne_height_mm``: the same height on frames where no foot is in
+  contact (jumps, or contacts the capture missed); ``airborne_share`` is the
+  share of such frames.
+- ``contact_share_left`` / ``contact_share_right``; ``jitter_m_s3`` (mean norm
+  of the third difference x fps^3, ``eval.metrics.jitter``); ``success_share``
+  when ``success`` is given; ``frames``, ``fps``, ``duration_s``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from mjxmocap.body import skeleton as sk
+from mjxmocap.eval import metrics
+from mjxmocap.export import _checks
+
+# Foot joints per side, in the order of skeleton.FOOT_JOINTS (l_ankle, r_ankle, l_foot, r_foot).
+LEFT_FOOT = (sk.JOINT_ID["l_ankle"], sk.JOINT_ID["l_foot"])
+RIGHT_FOOT = (sk.JOINT_ID["r_ankle"], sk.JOINT_ID["r_foot"])
+
+
+def sole_heights(shape=sk.DEFAULT_SHAPE) -> np.ndarray:
+    """Rest height above the floor [24] of every joint (feet flat on z = 0)."""
+    return sk.rest_positions(shape)[:, 2]
+
+
+def sole_clearance(joints: np.ndarray, floor_z: float = 0.0, shape=sk.DEFAULT_SHAPE) -> np.ndarray:
+    """Sole clearance [T, 2] (m) of the left and right foot (see module doc)."""
+    c = joints[..., 2] - floor_z - sole_heights(shape)
+    return np.stack([c[:, list(LEFT_FOOT)].min(-1), c[:, list(RIGHT_FOOT)].min(-1)], -1)
+
+
+def motion_quality(joints, fps: float, contacts, floor_z: float = 0.0, *, shape=None, success=None) -> dict:
+    """Plausibility metrics of world joints [T, 24, 3] with foot contacts [T, 2] (see module doc).
+
+    ``shape`` (default the average adult) sets the rest sole heights;
+    ``success`` [T] bool adds ``success_share``.
+    """
+    joints = _checks.frames_array("joints", joints, (sk.NUM_JOINTS, 3))
+    t = joints.shape[0]
+    if t < 2:
+        raise ValueError(f"motion_quality needs at least 2 frames, got {t}")
+    fps = _checks.positive_fps(fps)
+    contacts = _checks.bool_frames("contacts", contacts, (2,), t)
+    shape = sk.DEFAULT_SHAPE if shape is None else sk.validate_shape(shape)
+    floor_z = float(floor_z)
+
+    # Foot joints lowered by their rest heights: their z is the sole clearance above floor_z.
+    feet = np.array(LEFT_FOOT + RIGHT_FOOT)
+    soles = joints[:, feet].copy()
+    soles[..., 2] -= sole_heights(shape)[feet]
+    pen_mean, pen_max, pen_share = metrics.ground_penetration(soles, foot_joints=None, ground_z=floor_z)
+
+    slide_sum, pairs = 0.0, 0
+    per_foot: dict = {}
+    for name, foot, col in (("left", LEFT_FOOT, 0), ("right", RIGHT_FOOT, 1)):
+        # contact_threshold = inf: every pair counts as planted; the contact labels are the mask.
+        s = float(metrics.foot_sliding(joints, joints, contacts[:, col], foot_joints=foot, contact_threshold=np.inf))
+        n = int(np.sum(contacts[1:, col] & contacts[:-1, col]))
+        per_foot[f"foot_sliding_{name}_mm"] = s
+        slide_sum, pairs = slide_sum + s * n, pairs + n
+
+    any_contact = contacts.any(-1)
+    out = {
+        "frames": t,
+        "fps": fps,
+        "duration_s": t / fps,
+        "floor_z_m": floor_z,
+        "penetration_mean_mm": float(pen_mean),
+        "penetration_max_mm": float(pen_max),
+        "penetration_share": float(pen_share),
+        "foot_sliding_mm": slide_sum / pairs if pairs else 0.0,
+        **per_foot,
+        "floating_mm": float(metrics.floating(soles, any_contact, ground_z=floor_z)),
+        "airborne_height_mm": float(metrics.floating(soles, ~any_contact, ground_z=floor_z)),
+        "airborne_share": float(np.mean(~any_contact)),
+        "contact_share_left": float(np.mean(contacts[:, 0])),
+        "contact_share_right": float(np.mean(contacts[:, 1])),
+        "jitter_m_s3": float(metrics.jitter(joints, fps)) if t >= 4 else 0.0,
+    }
+    if success is not None:
+        out["success_share"] = float(np.mean(_checks.bool_frames("success", success, (), t)))
+    return out
+
+
+def to_jsonable(x):
+    """Plain Python for JSON: numpy / JAX scalars and arrays, tuples, Paths; non-finite floats -> None."""
+    if isinstance(x, dict):
+        return {str(k): to_jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [to_jsonable(v) for v in x]
+    if isinstance(x, Path):
+        return str(x)
+    if isinstance(x, str | bool | int) or x is None:
+        return x
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if hasattr(x, "__array__"):
+        a = np.asarray(x)
+        if a.dtype.kind in "biuf":
+            return to_jsonable(a.tolist() if a.ndim else a.item())
+        if a.dtype.kind == "U":
+            return a.tolist()
+    raise TypeError(f"cannot write {type(x).__name__} to JSON: {x!r:.80}")
+
+
+def write_summary(path, summary: dict) -> Path:
+    """Write ``summary`` as indented JSON (numpy types converted, NaN / inf as null); returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(to_jsonable(summary), indent=2, allow_nan=False) + "\n")
+    return path
