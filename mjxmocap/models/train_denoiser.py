@@ -212,7 +212,8 @@ def load_denoiser(path: str) -> tuple[ml_collections.ConfigDict, dict, str]:
     with open(path, "rb") as f:
         blob = serialization.msgpack_restore(f.read())
     template = dn.make_denoiser(cfg.model)[0](jax.random.PRNGKey(0))
-    return cfg, serialization.from_state_dict(template, blob["state"]["params"]), meta.get("vae", "")
+    params = tv.tv_float32(serialization.from_state_dict(template, blob["state"]["params"]))
+    return cfg, params, meta.get("vae", "")
 
 
 def train(cfg, vae_path: str, out_dir: str, resume: bool = False, log=print, data=None, shape=None):

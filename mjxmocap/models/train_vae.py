@@ -263,12 +263,18 @@ def load_checkpoint(path: str, template: TrainState) -> tuple[TrainState, jax.Ar
     return state, jnp.asarray(blob["key"], jnp.uint32)
 
 
+def tv_float32(params):
+    """Cast float16 leaves (half-precision exports) to float32."""
+    return jax.tree.map(lambda a: np.asarray(a, np.float32) if np.asarray(a).dtype == np.float16 else a, params)
+
+
 def load_params(path: str, model_config: ml_collections.ConfigDict):
     """VAE params from a training checkpoint (for the denoiser and the capture pipeline)."""
     with open(path, "rb") as f:
         blob = serialization.msgpack_restore(f.read())
     template = vaelib.make_vae(model_config)[0](jax.random.PRNGKey(0))
-    return serialization.from_state_dict(template, blob["state"]["params"])
+    # Shipped weights may be float16 (experiments/gpu/export_params.py): compute in float32.
+    return tv_float32(serialization.from_state_dict(template, blob["state"]["params"]))
 
 
 def train(cfg: ml_collections.ConfigDict, out_dir: str, resume: bool = False, log=print, data=None, shape=None):

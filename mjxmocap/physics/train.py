@@ -217,9 +217,31 @@ def save_params(path: str, params, meta: dict) -> None:
 
 
 def load_params(path: str, template):
+    """(normaliser, policy, value) params; a policy-only export (no "2") keeps the template's value net."""
     with open(path, "rb") as f:
         state = serialization.msgpack_restore(f.read())
-    return serialization.from_state_dict(template, state)
+    if "2" not in state:
+        state = {**state, "2": serialization.to_state_dict(template[2])}
+    params = serialization.from_state_dict(template, state)
+    return jax.tree.map(lambda a: np.asarray(a, np.float32) if np.asarray(a).dtype == np.float16 else a, params)
+
+
+def export_policy(src: str, dst: str, extra_meta: dict | None = None) -> None:
+    """Ship a checkpoint: normaliser (float32) + policy (float16), no value network; JSON beside it."""
+    with open(src, "rb") as f:
+        state = serialization.msgpack_restore(f.read())
+    def half(t):
+        return jax.tree.map(lambda a: np.asarray(a).astype(np.float16) if np.asarray(a).dtype == np.float32 else a, t)
+
+    out = {"0": state["0"], "1": half(state["1"])}
+    os.makedirs(os.path.dirname(dst) or ".", exist_ok=True)
+    with open(dst, "wb") as f:
+        f.write(serialization.msgpack_serialize(out))
+    with open(os.path.splitext(src)[0] + ".json") as f:
+        meta = json.load(f)
+    meta.update({"exported_from": src, "policy_dtype": "float16", "value_network": "not shipped"}, **(extra_meta or {}))
+    with open(os.path.splitext(dst)[0] + ".json", "w") as f:
+        json.dump(meta, f, indent=2, default=str)
 
 
 def params_template(cfg: ConfigDict, obs_size: int, action_size: int):

@@ -1,0 +1,276 @@
+"""Physically plausible 3D motion from one video.
+
+    python -m mjxmocap.infer --video clip.mp4 [--out DIR] [--calib calib.toml | --focal PX]
+        [--person-box x0,y0,x1,y1] [--start-frame N] [--max-frames N] [--mode full]
+        [--steps 5] [--physics-steps 2] [--seed 0] [--no-render] [--no-overlay]
+
+Stages (each prints its time): decode + 2D pose (MediaPipe, offline, one
+followed person; frames without a detection are interpolated and flagged),
+resampling to the models' 30 fps, camera intrinsics (``--calib`` TOML of
+Pose2Sim / Sports2D / anipose, ``--focal`` in pixels, or a 55 deg horizontal
+field of view), the floor and camera height / pitch from the kinematic
+estimate's feet (``capture.world``; ``--calib-extrinsics`` uses the
+calibration's instead, which must then have z up and the floor at z = 0),
+the compiled physics-guided capture (``capture.pipeline``: one XLA program
+over all windows), resampling back to the video's frame rate, and the
+outputs in ``--out``:
+
+- ``motion.npz``: joint rotations (AMASS/SMPL-style ``poses``, ``trans``,
+  ``mocap_framerate``), 3D joints, per-frame success and contacts;
+- ``motion.bvh``: Blender-ready (Y up, metres; tick "Update Scene FPS");
+- ``qpos.npy``: MuJoCo qpos of the humanoid (``mjxmocap.body.humanoid``);
+- ``overlay.mp4``: the video with the projected physics skeleton and the 2D;
+- ``render.mp4``: the simulated humanoid on the floor from the side;
+- ``plots.png``: foot heights / contacts, joint speeds, success over time;
+- ``summary.json``: timings per stage, success rate, penetration, sliding,
+  floating, camera estimate; ``detections.npz``: the 2D (reused by a re-run
+  with ``--reuse-detections``).
+
+Exit codes: 0 done, 2 bad input (missing / unreadable video, bad calib,
+bad arguments), 3 no usable person (none found, or too few frames).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_enable_concurrency_optimized_scheduler=false")
+
+import argparse  # noqa: E402
+import contextlib  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+MIN_FRAMES = 15  # 0.5 s at 30 fps
+
+
+class InputError(ValueError):
+    """A user mistake: printed as one line, exit code 2."""
+
+
+@contextlib.contextmanager
+def stage(name: str, timings: dict, log=print):
+    t = time.time()
+    log(f"[{name}] ...", flush=True)
+    yield
+    timings[name] = round(time.time() - t, 3)
+    log(f"[{name}] {timings[name]:.1f} s", flush=True)
+
+
+def _parse_box(s: str | None):
+    if not s:
+        return None
+    try:
+        box = tuple(float(v) for v in s.split(","))
+    except ValueError:
+        raise InputError(f"--person-box must be x0,y0,x1,y1 in pixels, got {s!r}") from None
+    if len(box) != 4 or box[2] <= box[0] or box[3] <= box[1]:
+        raise InputError(f"--person-box must be x0,y0,x1,y1 with x1 > x0 and y1 > y0, got {s!r}")
+    return box
+
+
+def intrinsics(args, width: int, height: int):
+    """The full image's camera (intrinsics; extrinsics identity) and a description."""
+    from mjxmocap.camera import camera_from_fov, load_calib_toml, make_camera
+
+    if args.calib:
+        if not os.path.exists(args.calib):
+            raise InputError(f"--calib {args.calib!r} does not exist")
+        try:
+            cams = load_calib_toml(args.calib)
+        except (ValueError, OSError) as e:
+            raise InputError(str(e)) from None
+        cam = cams[0]
+        w, h = int(cam.width), int(cam.height)
+        if (w, h) != (width, height):
+            raise InputError(f"--calib camera size {w}x{h} does not match the video's {width}x{height}")
+        if args.calib_extrinsics:
+            return cam, f"calib {args.calib} (intrinsics and extrinsics)"
+        import jax.numpy as jnp
+
+        return cam.replace(R=jnp.eye(3), t=jnp.zeros(3)), f"calib {args.calib} (intrinsics)"
+    if args.focal:
+        if args.focal <= 0:
+            raise InputError("--focal must be > 0 (pixels)")
+        return make_camera(args.focal, args.focal, width / 2, height / 2, width, height), f"--focal {args.focal} px"
+    return camera_from_fov(width, height), "default guess: 55 deg horizontal field of view"
+
+
+def run(args, log=print) -> dict:
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from mjxmocap import export
+    from mjxmocap.body import humanoid as hu
+    from mjxmocap.body import rotations as rot
+    from mjxmocap.capture import pipeline as P
+    from mjxmocap.capture import world
+    from mjxmocap.models import vae as vaelib
+    from mjxmocap.video import detect as vdet
+    from mjxmocap.video import io as vio
+    from mjxmocap.vision import features as feat
+
+    timings: dict = {}
+    os.makedirs(args.out, exist_ok=True)
+    info = vio.read_video_info(args.video)
+    log(f"video {args.video}: {info.width}x{info.height}, {info.fps:.2f} fps, {info.num_frames} frames")
+
+    with stage("detect 2D", timings, log):
+        cache = os.path.join(args.out, "detections.npz")
+        if args.reuse_detections and os.path.exists(cache):
+            det = vdet.load_detections(cache)
+            log(f"  reused {cache}")
+        else:
+            det = vdet.detect_video(args.video, max_frames=args.max_frames, start_frame=args.start_frame,
+                                    person_box=_parse_box(args.person_box), progress=not args.quiet)  # fmt: skip
+            vdet.save_detections(cache, det)
+        det = vdet.trim(det)
+        n_det = int(det.detected.sum())
+        log(f"  person in {n_det} of {det.num_frames} frames (after trimming to the detected span)")
+    det30 = vdet.resample_detections(det, vio.MODEL_FPS)
+    if det30.num_frames < MIN_FRAMES:
+        raise vdet.NoPersonError(f"only {det30.num_frames} frames with the person (at 30 fps); need {MIN_FRAMES}")
+
+    with stage("load models", timings, log):
+        paths = P.default_model_paths()
+        for k in ("vae", "denoiser", "policy"):
+            if getattr(args, k):
+                paths[k] = getattr(args, k)
+        models, params = P.load_models(paths["vae"], paths["denoiser"], paths["policy"])
+    cam0, cam_desc = intrinsics(args, info.width, info.height)
+    log(f"  camera: {cam_desc}")
+    cfg = P.default_config().copy_and_resolve_references()
+    cfg.mode, cfg.num_steps, cfg.physics_steps = args.mode, args.steps, args.physics_steps
+    W, S = models.window, int(cfg.stride)
+    kp2d, conf = np.asarray(det30.kp2d, np.float32), np.asarray(det30.conf, np.float32)
+    kpw, cfw = P.window_batch(kp2d, conf, W, S)
+    T = kp2d.shape[0]
+
+    with stage("floor and camera", timings, log):
+        if args.calib and args.calib_extrinsics:
+            cam, cam_info = cam0, {"source": "calibration extrinsics"}
+        else:
+            _, encode, _ = vaelib.make_vae(models.vae_cfg)
+            feats = jax.vmap(feat.make_features, in_axes=(0, 0, None))(jnp.asarray(kpw), jnp.asarray(cfw), cam0)
+            mu, _ = encode(params["vae"], feats)
+            x = P.stitch(np.asarray(mu), T, S)
+            off, lm = feat.default_offsets(np.asarray(models.spec.shape))
+            J, L = (np.asarray(a) for a in feat.camera_joints(jnp.asarray(x), off, lm))
+            fl = world.estimate_floor(J, L, vio.MODEL_FPS, valid=np.asarray(det30.detected) | (conf.max(-1) > 0.3))
+            cam, cam_info = world.world_camera(cam0, fl["normal"], fl["offset"], origin_cam=J[0, 0])
+            cam_info.update(source="estimated from the feet", stance_frames=fl["stance_frames"])
+        log("  " + ", ".join(f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}" for k, v in cam_info.items()))
+
+    capture = jax.jit(P.make_capture(models, cfg))
+    camb = jax.tree.map(lambda a: jnp.asarray(a)[None], cam)
+    inputs = (params, jax.random.PRNGKey(args.seed), jnp.asarray(kpw)[None], jnp.asarray(cfw)[None], camb)
+    with stage("compile capture", timings, log):
+        compiled = capture.lower(*inputs).compile()
+    with stage("capture (physics-guided diffusion)", timings, log):
+        out = jax.block_until_ready(compiled(*inputs))
+        log(f"  {kpw.shape[0]} windows of {W} frames, mode {cfg.mode}, T = {cfg.num_steps}, s = {cfg.physics_steps}")
+    o = {k: P.stitch(np.asarray(v[0]), T, S) for k, v in out.items() if k != "loss_2d"}
+
+    with stage("resample to video fps", timings, log):
+        spec = models.spec
+        t_src = np.asarray(det30.frame_time) - det30.frame_time[0]
+        t_dst = np.asarray(det.frame_time) - det.frame_time[0]
+        i1 = np.clip(np.searchsorted(t_src, t_dst, side="right"), 1, T - 1)
+        i0 = i1 - 1
+        w = np.clip((t_dst - t_src[i0]) / np.maximum(t_src[i1] - t_src[i0], 1e-9), 0.0, 1.0)
+        lerp = lambda a: a[i0] + (a[i1] - a[i0]) * w.reshape(-1, *([1] * (a.ndim - 1)))  # noqa: E731
+        near = lambda a: a[np.where(w < 0.5, i0, i1)]  # noqa: E731
+        rm30, root30 = (np.asarray(a) for a in hu.pose_from_qpos(spec, jnp.asarray(o["qpos"])))
+        rotmats = np.asarray(rot.rot6d_to_matrix(jnp.asarray(lerp(np.asarray(rot.matrix_to_rot6d(jnp.asarray(rm30)))))))
+        root = lerp(root30)
+        qpos = np.asarray(hu.qpos_from_pose(spec, jnp.asarray(rotmats), jnp.asarray(root)))
+        joints = lerp(o["joints"])
+        success, contacts = near(o["success"]).astype(bool), near(o["contacts"]).astype(bool)
+        frames = np.rint(np.asarray(det.frame_time) * info.fps).astype(int)
+
+    fps = float(info.fps)
+    shape = np.asarray(spec.shape)
+    with stage("write motion", timings, log):
+        export.write_motion_npz(os.path.join(args.out, "motion.npz"), rotmats, root, joints, shape, fps,
+                                success=success, contacts=contacts)  # fmt: skip
+        export.write_bvh(os.path.join(args.out, "motion.bvh"), rotmats, root, shape, fps)
+        export.write_qpos(os.path.join(args.out, "qpos.npy"), qpos)
+        export.plot_summary(os.path.join(args.out, "plots.png"), joints, fps, contacts, success, shape=shape)
+    if not args.no_overlay:
+        with stage("overlay video", timings, log):
+            export.write_overlay(args.video, os.path.join(args.out, "overlay.mp4"), joints, cam,
+                                 np.asarray(det.kp2d), np.asarray(det.conf), success=success,
+                                 frame_indices=frames, progress=not args.quiet)  # fmt: skip
+    render_backend = None
+    if not args.no_render:
+        with stage("render side view", timings, log):
+            render_backend = export.render_side_view(os.path.join(args.out, "render.mp4"), qpos, fps, spec=spec,
+                                                     progress=not args.quiet)  # fmt: skip
+
+    quality = export.motion_quality(joints, fps, contacts, shape=shape, success=success)
+    summary = {
+        "video": os.path.abspath(args.video), "frames": int(len(frames)), "fps": fps,
+        "first_frame": int(frames[0]), "last_frame": int(frames[-1]),
+        "detected_share": float(np.mean(det.detected)), "success_rate": float(np.mean(success)),
+        "quality": quality, "camera": {"intrinsics": cam_desc, **cam_info},
+        "capture": {**cfg.to_dict(), "windows": int(kpw.shape[0]), "window": W},
+        "weights": {k: os.path.relpath(v) for k, v in models.paths.items()},
+        "render_backend": render_backend, "timings_s": timings,
+        "machine": {"host": platform.node(), "device": str(jax.devices()[0]), "cpus": os.cpu_count()},
+        "helper_forces": "none",
+    }  # fmt: skip
+    export.write_summary(os.path.join(args.out, "summary.json"), summary)
+    log(f"success {100 * summary['success_rate']:.1f}% of frames; outputs in {args.out}")
+    return summary
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m mjxmocap.infer", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    ap.add_argument("--video", required=True, help="input video (anything OpenCV decodes)")
+    ap.add_argument("--out", default="capture_out", help="output folder")
+    ap.add_argument("--calib", help="Pose2Sim / Sports2D / anipose calibration TOML (first camera)")
+    ap.add_argument("--calib-extrinsics", action="store_true", help="trust the calib's world frame (z up, floor z=0)")
+    ap.add_argument("--focal", type=float, help="focal length in pixels (no --calib)")
+    ap.add_argument("--person-box", help="x0,y0,x1,y1 px around the person to follow (first detected frame)")
+    ap.add_argument("--start-frame", type=int, default=0)
+    ap.add_argument("--max-frames", type=int, default=None)
+    ap.add_argument("--mode", default="full", choices=["full", "no_grad", "denoise", "vae"])
+    ap.add_argument("--steps", type=int, default=5, help="reverse-diffusion steps T")
+    ap.add_argument("--physics-steps", type=int, default=2, help="steps with physics s (< T)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--vae", help="VAE weights (default: assets/weights.json)")
+    ap.add_argument("--denoiser", help="denoiser weights")
+    ap.add_argument("--policy", help="tracking policy weights")
+    ap.add_argument("--reuse-detections", action="store_true", help="reuse OUT/detections.npz if present")
+    ap.add_argument("--no-render", action="store_true")
+    ap.add_argument("--no-overlay", action="store_true")
+    ap.add_argument("--quiet", action="store_true", help="no progress bars")
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    from mjxmocap.video.detect import NoPersonError
+    from mjxmocap.video.io import VideoError
+
+    try:
+        if args.max_frames is not None and args.max_frames < 1:
+            raise InputError("--max-frames must be >= 1")
+        if not 0 <= args.physics_steps < args.steps:
+            raise InputError(f"--physics-steps must be in [0, --steps), got {args.physics_steps} with {args.steps}")
+        run(args)
+    except NoPersonError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 3
+    except (InputError, VideoError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
