@@ -51,3 +51,17 @@ train-vae: $(STAMP)
 train-diffusion: $(STAMP)
 	PYTHONUNBUFFERED=1 $(PY) -m mjxmocap.models.train_denoiser --config $(DIFFUSION_CONFIG) \
 		--vae $(VAE_OUT)/vae_latest.msgpack --out $(DIFFUSION_OUT)
+
+.PHONY: demo evaluate bench-capture
+# The bundled real clip (Sports2D demo, BSD-3; assets/video/) with the shipped weights, offline.
+DEMO_OUT ?= demo_out
+demo: $(STAMP)
+	PYTHONUNBUFFERED=1 $(PY) -m mjxmocap.infer --video assets/video/sports2d_demo.mp4 \
+		--calib assets/video/sports2d_demo_calib.toml --out $(DEMO_OUT)
+
+# Held-out motion-bank clips with synthetic detections, every ablation mode.
+evaluate: $(STAMP)
+	PYTHONUNBUFFERED=1 $(PY) -m mjxmocap.evaluate
+
+bench-capture: $(STAMP)
+	PYTHONUNBUFFERED=1 $(PY) -m experiments.bench_capture

@@ -117,6 +117,8 @@ def run(args, log=print) -> dict:
     os.makedirs(args.out, exist_ok=True)
     info = vio.read_video_info(args.video)
     log(f"video {args.video}: {info.width}x{info.height}, {info.fps:.2f} fps, {info.num_frames} frames")
+    cam0, cam_desc = intrinsics(args, info.width, info.height)  # bad calib fails before the long stages
+    person_box = _parse_box(args.person_box)
 
     with stage("detect 2D", timings, log):
         cache = os.path.join(args.out, "detections.npz")
@@ -125,7 +127,7 @@ def run(args, log=print) -> dict:
             log(f"  reused {cache}")
         else:
             det = vdet.detect_video(args.video, max_frames=args.max_frames, start_frame=args.start_frame,
-                                    person_box=_parse_box(args.person_box), progress=not args.quiet)  # fmt: skip
+                                    person_box=person_box, progress=not args.quiet)  # fmt: skip
             vdet.save_detections(cache, det)
         det = vdet.trim(det)
         n_det = int(det.detected.sum())
@@ -140,7 +142,6 @@ def run(args, log=print) -> dict:
             if getattr(args, k):
                 paths[k] = getattr(args, k)
         models, params = P.load_models(paths["vae"], paths["denoiser"], paths["policy"])
-    cam0, cam_desc = intrinsics(args, info.width, info.height)
     log(f"  camera: {cam_desc}")
     cfg = P.default_config().copy_and_resolve_references()
     cfg.mode, cfg.num_steps, cfg.physics_steps = args.mode, args.steps, args.physics_steps

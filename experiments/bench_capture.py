@@ -1,0 +1,96 @@
+"""Speed of the compiled capture (T = 5, s = 2 by default).
+
+    python -m experiments.bench_capture [--batches 1,16,64] [--clip-seconds 10] [--out JSON]
+
+Two figures, as in the capture issue:
+- frames/s of the capture at growing batch sizes (clips of 10 s = 300
+  frames at 30 fps on the batch axis, windows in the scan); the first call
+  of each batch size is timed as compile + run, then ``--repeats`` calls;
+- the time for one 10-s clip (batch 1) after compile, and its compile time.
+
+Inputs are synthetic detections of a held-out motion-bank clip (the capture
+does the same work on any input). Writes
+``experiments/results/bench_capture_<platform>.json`` with the machine.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_enable_concurrency_optimized_scheduler=false")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mjxmocap.capture import pipeline as P  # noqa: E402
+from mjxmocap.motion.bank import MotionBank  # noqa: E402
+from mjxmocap.vision import features as feat  # noqa: E402
+from mjxmocap.vision import synthetic as syn  # noqa: E402
+
+
+def main(argv=None) -> int:
+    on_gpu = jax.default_backend() == "gpu"
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--batches", default="1,64,256,1024" if on_gpu else "1,4")
+    ap.add_argument("--clip-seconds", type=float, default=10.0)
+    ap.add_argument("--repeats", type=int, default=2)
+    ap.add_argument("--steps", type=int, default=5)
+    ap.add_argument("--physics-steps", type=int, default=2)
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args(argv)
+    models, params = P.load_models(**P.default_model_paths())
+    cfg = P.default_config().copy_and_resolve_references()
+    cfg.num_steps, cfg.physics_steps = a.steps, a.physics_steps
+    T = int(round(a.clip_seconds * 30))
+    clip = next(m for m, info in MotionBank.load().clips("heldout", mirror=False) if m.num_frames >= T)
+    off, lm = feat.default_offsets(np.asarray(models.spec.shape))
+    s = jax.jit(lambda k: syn.synthesize(k, clip.root_trans[:T], clip.rot6d[:T], off, lm, models.dn_cfg.obs))(
+        jax.random.PRNGKey(0)
+    )
+    kw, cw = P.window_batch(np.asarray(s.kp2d), np.asarray(s.conf), models.window, int(cfg.stride))
+    rows = []
+    for b in [int(x) for x in a.batches.split(",")]:
+        capture = jax.jit(P.make_capture(models, cfg))
+        kp = jnp.asarray(np.repeat(kw[None], b, 0))
+        cf = jnp.asarray(np.repeat(cw[None], b, 0))
+        cam = jax.tree.map(lambda x, b=b: jnp.repeat(jnp.asarray(x)[None], b, 0), s.camera)
+        t = time.time()
+        lowered = capture.lower(params, jax.random.PRNGKey(0), kp, cf, cam)
+        compiled = lowered.compile()
+        t_compile = time.time() - t
+        times = []
+        for r in range(a.repeats + 1):
+            t = time.time()
+            jax.block_until_ready(compiled(params, jax.random.PRNGKey(r), kp, cf, cam))
+            times.append(time.time() - t)
+        run = float(np.median(times[1:])) if len(times) > 1 else times[0]
+        row = {"batch": b, "frames_per_call": b * T, "compile_s": t_compile, "first_run_s": times[0], "run_s": run,
+               "frames_per_s": b * T / run, "windows": int(kw.shape[0])}  # fmt: skip
+        rows.append(row)
+        print(f"batch {b:5d}: compile {t_compile:6.1f} s, run {run:7.2f} s -> {row['frames_per_s']:9.1f} frames/s",
+              flush=True)  # fmt: skip
+    res = {
+        "command": " ".join(["python -m experiments.bench_capture", *(argv if argv is not None else sys.argv[1:])]),
+        "device": str(jax.devices()[0]), "platform": jax.default_backend(), "host": platform.node(),
+        "cpus": os.cpu_count(), "clip_frames": T, "num_steps": a.steps, "physics_steps": a.physics_steps,
+        "weights": {k: os.path.relpath(v, P.REPO) for k, v in models.paths.items()}, "rows": rows,
+        "clip_10s_after_compile_s": next((r["run_s"] for r in rows if r["batch"] == 1), None),
+        "clip_10s_compile_s": next((r["compile_s"] for r in rows if r["batch"] == 1), None),
+    }  # fmt: skip
+    out = a.out or os.path.join(P.REPO, "experiments", "results", f"bench_capture_{jax.default_backend()}.json")
+    os.makedirs(os.path.dirname(out), exist_ok=True)
+    with open(out, "w") as f:
+        json.dump(res, f, indent=2)
+    print("wrote", out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,234 @@
+"""Batch evaluation of the compiled capture: motion-bank held-out clips or Human3.6M S9/S11.
+
+    python -m mjxmocap.evaluate [--dataset bank] [--modes full,no_grad,denoise,vae]
+        [--steps 5] [--physics-steps 2] [--max-frames 300] [--batch 16] [--out JSON]
+    python -m mjxmocap.evaluate --dataset h36m --h36m-3d data_3d_h36m.npz \
+        --h36m-2d data_2d_h36m_cpn_ft_h36m_dbb.npz --h36m-cameras camera-parameters.json
+
+``bank`` (no licence needed): every flat-floor held-out clip of the shipped
+motion bank (not mirrored), observed by a random static camera (fixed seed)
+through the synthetic detector model (``vision.synthetic``); the capture
+gets the true camera (intrinsics and extrinsics), so this measures lifting +
+physics, not the floor estimate. ``h36m``: the files of a user who has
+Human3.6M (``datasets.h36m``: layouts, cameras, joint mapping); metrics on
+the 14 joints both skeletons share.
+
+All clips of a batch run through ONE jitted capture call (clips on the
+batch axis, windows in its scan); clips are padded to the batch's longest
+with undetected frames, which are left out of every metric. Per mode it
+prints the paper's table (Table 1 / ablation columns):
+
+- ``sim``: the simulated output (what the capture returns): MPJPE,
+  PA-MPJPE, PCK@150, e_s, sigma_s, e_fz (mm), success (clips whose
+  tracking never failed, and share of frames tracked), penetration,
+  floating, foot sliding;
+- ``kin``: the final kinematic estimate (before the last tracking).
+
+Modes (the ablations): ``full`` (physics + gradient condition),
+``no_grad`` (physics without the gradient), ``denoise`` (T kinematic steps +
+post-hoc tracking), ``vae`` (VAE sample + post-hoc tracking).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_enable_concurrency_optimized_scheduler=false")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mjxmocap.camera import camera_to_world  # noqa: E402
+from mjxmocap.capture import pipeline as P  # noqa: E402
+from mjxmocap.eval import metrics as M  # noqa: E402
+from mjxmocap.vision import features as feat  # noqa: E402
+
+REPO = P.REPO
+COLUMNS = ("mpjpe_mm", "pa_mpjpe_mm", "pck150", "e_s_mm", "sigma_s_mm", "e_fz_mm", "success_clips", "success_frames",
+           "penetration_mm", "floating_mm", "foot_sliding_mm")  # fmt: skip
+
+
+def bank_clips(models, max_frames: int, seed: int = 0, max_clips: int = 0) -> list[dict]:
+    """Held-out flat-floor clips with synthetic detections: {name, kp2d, conf, camera, gt [T, 24, 3] world}."""
+    from mjxmocap.body import kinematics as kin
+    from mjxmocap.body import rotations as rot
+    from mjxmocap.motion.bank import MotionBank
+    from mjxmocap.vision import synthetic as syn
+
+    off, lm = feat.default_offsets(np.asarray(models.spec.shape))
+    synth = jax.jit(lambda k, r, q: syn.synthesize(k, r, q, off, lm, models.dn_cfg.obs))
+    out = []
+    for i, (m, info) in enumerate(MotionBank.load().clips("heldout", mirror=False)):
+        if abs(info.get("stance_foot_height_mm", 0.0)) > 40.0 or m.num_frames < 16:
+            continue
+        T = min(int(m.num_frames), max_frames) if max_frames else int(m.num_frames)
+        s = synth(jax.random.fold_in(jax.random.PRNGKey(seed), i), m.root_trans[:T], m.rot6d[:T])
+        gt, _ = kin.forward_kinematics(rot.rot6d_to_matrix(m.rot6d[:T]), m.root_trans[:T], jnp.asarray(off))
+        out.append({"name": info["name"], "kp2d": np.asarray(s.kp2d), "conf": np.asarray(s.conf),
+                    "camera": s.camera, "gt": np.asarray(gt), "eval": None})  # fmt: skip
+        if max_clips and len(out) >= max_clips:
+            break
+    return out
+
+
+def h36m_clips(args, max_frames: int) -> list[dict]:
+    from mjxmocap.datasets import h36m
+
+    seqs = h36m.load_sequences(args.h36m_3d, args.h36m_2d, args.h36m_cameras,
+                               subjects=tuple(args.subjects.split(",")), fps_out=30.0)  # fmt: skip
+    out = []
+    for s in seqs:
+        T = min(s.kp2d.shape[0], max_frames) if max_frames else s.kp2d.shape[0]
+        out.append({"name": f"{s.subject}/{s.action}/cam{s.camera_index}", "kp2d": s.kp2d[:T], "conf": s.conf[:T],
+                    "camera": s.camera, "gt": np.asarray(h36m.h36m17_to_eval(jnp.asarray(s.joints3d[:T]))),
+                    "eval": h36m.smpl24_to_eval})  # fmt: skip
+    return out
+
+
+def _batch_inputs(clips, window: int, stride: int):
+    nws = [P.num_windows(len(c["kp2d"]), window, stride) for c in clips]
+    nw = max(nws)
+    total = (nw - 1) * stride + window
+    kps, cfs = [], []
+    for c in clips:
+        T = len(c["kp2d"])
+        pad = total - T
+        kp = np.concatenate([c["kp2d"], np.repeat(c["kp2d"][-1:], pad, 0)])
+        cf = np.concatenate([c["conf"], np.zeros((pad, *c["conf"].shape[1:]), np.float32)])
+        kw, cw = P.window_batch(kp, cf, window, stride)
+        kps.append(kw[:nw])
+        cfs.append(cw[:nw])
+    cams = jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x) for x in a]), *[c["camera"] for c in clips])
+    return jnp.asarray(np.stack(kps), jnp.float32), jnp.asarray(np.stack(cfs), jnp.float32), cams
+
+
+def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=print) -> dict:
+    capture = jax.jit(P.make_capture(models, cfg))
+    off, _ = feat.default_offsets(np.asarray(models.spec.shape))
+    W, S = models.window, int(cfg.stride)
+    rows, t_compile, t_run, frames = [], None, 0.0, 0
+    for b0 in range(0, len(clips), batch):
+        group = clips[b0 : b0 + batch]
+        kp, cf, cams = _batch_inputs(group, W, S)
+        t = time.time()
+        out = jax.block_until_ready(capture(params, jax.random.PRNGKey(seed + b0), kp, cf, cams))
+        dt = time.time() - t
+        if t_compile is None:
+            t_compile = dt  # first call: compile + run
+        else:
+            t_run += dt
+        for i, c in enumerate(group):
+            T = len(c["kp2d"])
+            o = {k: P.stitch(np.asarray(v[i]), T, S) for k, v in out.items() if k != "loss_2d"}
+            cam = jax.tree.map(lambda a, i=i: a[i], cams)
+            kin_cam, _ = feat.camera_joints(jnp.asarray(o["x_kin"]), off)
+            kin_w = np.asarray(camera_to_world(cam, kin_cam))
+            sim_w = o["joints"]
+            if c["eval"] is not None:
+                sim_w, kin_w = np.asarray(c["eval"](jnp.asarray(sim_w))), np.asarray(c["eval"](jnp.asarray(kin_w)))
+            row = {"clip": c["name"], "frames": T}
+            for tag, pred in (("sim", sim_w), ("kin", kin_w)):
+                mm = M.motion_metrics(jnp.asarray(pred), jnp.asarray(c["gt"]), fps=30.0)
+                row[tag] = {k: float(v) for k, v in mm.items()}
+            ok = o["success"].astype(bool)
+            sole = o["sole_height"].min(-1)
+            row["sim"].update(success_clips=float(ok.all()), success_frames=float(ok.mean()),
+                              penetration_mm=float(1000 * np.maximum(-sole, 0).mean()),
+                              floating_mm=float(1000 * np.maximum(sole[o["contacts"].any(-1)], 0).mean())
+                              if o["contacts"].any() else float("nan"))  # fmt: skip
+            rows.append(row)
+            frames += T
+        log(f"  {cfg.mode}: clips {b0 + len(group)}/{len(clips)}, batch {dt:.1f} s")
+    overall = {}
+    for tag in ("sim", "kin"):
+        keys = rows[0][tag].keys()
+        overall[tag] = {k: float(np.nanmean([r[tag][k] for r in rows])) for k in keys}
+    timing = {"first_call_s (compile + run)": t_compile, "later_calls_s": t_run, "frames": frames}
+    return {"overall": overall, "clips": rows, "timing": timing}
+
+
+def format_table(results: dict) -> str:
+    head = f"{'mode':<10} {'out':<4}" + "".join(f"{c.replace('_mm', ''):>15}" for c in COLUMNS)
+    lines = [head]
+    for mode, r in results.items():
+        for tag in ("sim", "kin"):
+            d = r["overall"][tag]
+            cells = []
+            for c in COLUMNS:
+                v = d.get(c)
+                cells.append(f"{'-':>15}" if v is None else f"{100 * v:14.1f}%" if c.startswith("success") or
+                             c == "pck150" else f"{v:15.1f}")  # fmt: skip
+            lines.append(f"{mode:<10} {tag:<4}" + "".join(cells))
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m mjxmocap.evaluate", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
+    ap.add_argument("--dataset", default="bank", choices=["bank", "h36m"])
+    ap.add_argument("--modes", default="full,no_grad,denoise,vae")
+    ap.add_argument("--steps", type=int, default=5)
+    ap.add_argument("--physics-steps", type=int, default=2)
+    ap.add_argument("--max-frames", type=int, default=300, help="per clip (0 = whole clips)")
+    ap.add_argument("--max-clips", type=int, default=0)
+    ap.add_argument("--batch", type=int, default=16, help="clips per compiled call")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--vae")
+    ap.add_argument("--denoiser")
+    ap.add_argument("--policy")
+    ap.add_argument("--h36m-3d")
+    ap.add_argument("--h36m-2d")
+    ap.add_argument("--h36m-cameras")
+    ap.add_argument("--subjects", default="S9,S11")
+    ap.add_argument("--out", default=None)
+    a = ap.parse_args(argv)
+    try:
+        modes = a.modes.split(",")
+        for m in modes:
+            if m not in P.MODES:
+                raise ValueError(f"--modes: {m!r} is not one of {P.MODES}")
+        paths = P.default_model_paths()
+        for k in ("vae", "denoiser", "policy"):
+            paths[k] = getattr(a, k) or paths[k]
+        models, params = P.load_models(paths["vae"], paths["denoiser"], paths["policy"])
+        if a.dataset == "h36m":
+            if not (a.h36m_3d and a.h36m_2d and a.h36m_cameras):
+                raise ValueError("--dataset h36m needs --h36m-3d, --h36m-2d and --h36m-cameras")
+            clips = h36m_clips(a, a.max_frames)
+        else:
+            clips = bank_clips(models, a.max_frames, a.seed, a.max_clips)
+        if not clips:
+            raise ValueError("no clips to evaluate")
+    except (ValueError, OSError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(f"{len(clips)} clips, {sum(len(c['kp2d']) for c in clips)} frames; device {jax.devices()[0]}")
+    results = {}
+    for mode in modes:
+        cfg = P.default_config().copy_and_resolve_references()
+        cfg.mode, cfg.num_steps, cfg.physics_steps = mode, a.steps, a.physics_steps
+        results[mode] = evaluate_mode(models, params, clips, cfg, a.batch, a.seed)
+    print(format_table(results))
+    out = a.out or os.path.join(REPO, "experiments", "results", f"capture_eval_{a.dataset}.json")
+    doc = {"command": " ".join(["python -m mjxmocap.evaluate", *(argv if argv is not None else sys.argv[1:])]),
+           "device": str(jax.devices()[0]), "host": platform.node(), "cpus": os.cpu_count(),
+           "weights": {k: os.path.relpath(v, REPO) for k, v in models.paths.items()},
+           "camera": "true camera (synthetic)" if a.dataset == "bank" else "dataset cameras",
+           "helper_forces": "none", "steps": a.steps, "physics_steps": a.physics_steps,
+           "modes": results}  # fmt: skip
+    os.makedirs(os.path.dirname(out), exist_ok=True)
+    with open(out, "w") as f:
+        json.dump(doc, f, indent=2)
+    print("wrote", out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,188 @@
+"""Capture pipeline: windows, floor estimate, scan-form guided sampler, the compiled capture, the CLI."""
+
+import json
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mjxmocap.camera import camera_center, sample_camera
+from mjxmocap.capture import pipeline as P
+from mjxmocap.capture import world
+from mjxmocap.models import denoiser as dn
+from mjxmocap.motion.bank import MotionBank
+from mjxmocap.vision import features as feat
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DEMO = os.path.join(REPO, "assets", "video", "sports2d_demo.mp4")
+CALIB = os.path.join(REPO, "assets", "video", "sports2d_demo_calib.toml")
+
+
+# -- cheap: host-side windows ---------------------------------------------------------
+@pytest.mark.parametrize("T", [10, 48, 49, 100, 161])
+def test_windows_cover_the_clip_and_stitch_back(T):
+    kp = np.random.default_rng(0).normal(size=(T, 23, 2)).astype(np.float32)
+    cf = np.ones((T, 23), np.float32)
+    kw, cw = P.window_batch(kp, cf, 48, 32)
+    assert kw.shape == (P.num_windows(T, 48, 32), 48, 23, 2)
+    np.testing.assert_array_equal(P.stitch(kw, T, 32), kp)
+    assert np.all(P.stitch(cw, T, 32) == 1.0)
+    # padding past the clip's end is marked undetected
+    flat = np.concatenate([cw[j, :32] for j in range(len(cw) - 1)] + [cw[-1]])
+    assert np.all(flat[T:] == 0.0)
+
+
+# -- floor and camera from the feet ----------------------------------------------------
+def test_floor_estimate_recovers_camera_height_and_pitch():
+    bank = MotionBank.load()
+    m = next(mo for mo, info in bank.clips("heldout", mirror=False) if info["name"] == "cmubvh_131_03")
+    off, lm = feat.default_offsets()
+    for seed in range(2):
+        cam = sample_camera(jax.random.PRNGKey(seed), m.root_trans[0])
+        x = feat.motion_to_camera(m.root_trans[:150], m.rot6d[:150], cam)
+        J, L = (np.asarray(a) for a in feat.camera_joints(x, off, lm))
+        f = world.estimate_floor(J, L)
+        wc, info = world.world_camera(cam, f["normal"], f["offset"], origin_cam=J[0, 0])
+        n_true = np.asarray(cam.R)[:, 2]
+        assert np.degrees(np.arccos(np.clip(f["normal"] @ n_true, -1, 1))) < 1.0
+        assert abs(info["height_m"] - float(camera_center(cam)[2])) < 0.08
+        # the recovered world puts the ground-truth feet on the floor
+        from mjxmocap.camera import camera_to_world
+
+        feet_w = np.asarray(camera_to_world(wc, jnp.asarray(L[:, world.SOLE_LANDMARKS])))
+        assert abs(np.median(feet_w[..., 2].min(-1)) - world.sole_rest_height()) < 0.08
+
+
+def test_floor_estimate_rejects_too_few_frames():
+    with pytest.raises(ValueError, match="at least 2 frames"):
+        world.estimate_floor(np.zeros((3, 24, 3)), np.zeros((3, 23, 3)), valid=np.array([True, False, False]))
+
+
+# -- the scan-form sampler equals the reference sampler ------------------------------
+@pytest.mark.parametrize("s", [0, 1, 2])
+@pytest.mark.parametrize("deterministic", [False, True])
+def test_guided_sample_matches_make_sampler(s, deterministic):
+    cfg = dn.default_config().copy_and_resolve_references()
+    cfg.window = 8
+    init, apply = dn.make_denoiser(cfg)
+    p = init(jax.random.PRNGKey(0))
+    # a non-zero head so that x0 depends on the inputs
+    p = jax.tree.map(lambda a: a + 0.01 * jax.random.normal(jax.random.PRNGKey(1), a.shape), p)
+    B, T, K = 2, 8, 5
+    k = jax.random.split(jax.random.PRNGKey(2), 3)
+    mu = jax.random.normal(k[0], (B, T, dn.MOTION_DIM)) * 0.1
+    sigma = jnp.full_like(mu, 0.05)
+    feats = jax.random.normal(k[1], (B, T, cfg.feature_dim))
+    shift = 0.01 * jax.random.normal(k[2], (B, T, dn.MOTION_DIM))
+
+    def kin(x):  # a stand-in for physics: gradient of a quadratic, "tracked" = shifted estimate
+        g = jnp.tanh(x[..., : dn.GRAD_DIM])
+        return g, x + shift
+
+    ref = dn.make_sampler(apply, dn.make_schedule(K), K, s, 5, deterministic=deterministic)
+    x_ref, _ = ref(p, jax.random.PRNGKey(3), mu, sigma, feats, grad_fn=kin if s else None)
+    x_new, extra, preds = P.guided_sample(apply, p, jax.random.PRNGKey(3), mu, sigma, feats,
+                                          lambda x: (*kin(x), kin(x)[1]), num_steps=K, physics_steps=s,
+                                          train_steps=5, deterministic=deterministic)  # fmt: skip
+    np.testing.assert_allclose(np.asarray(x_new), np.asarray(x_ref), atol=2e-5)
+    assert preds.shape == (K, B, T, dn.MOTION_DIM)
+    # the extra output is the final tracking of the final estimate
+    np.testing.assert_allclose(np.asarray(extra), np.asarray(x_new + shift), atol=2e-5)
+
+
+def test_guided_sample_without_gradient_feeds_zeros():
+    cfg = dn.default_config().copy_and_resolve_references()
+    cfg.window = 4
+    init, apply = dn.make_denoiser(cfg)
+    p = init(jax.random.PRNGKey(0))
+    seen = []
+
+    def spy(params, x, t, feats, g, mu):
+        seen.append(g)
+        return apply(params, x, t, feats, g, mu)
+
+    mu = jnp.zeros((1, 4, dn.MOTION_DIM))
+    phys = lambda x: (jnp.ones((1, 4, dn.GRAD_DIM)), x, x)  # noqa: E731
+    P.guided_sample(spy, p, jax.random.PRNGKey(0), mu, mu + 0.1, jnp.zeros((1, 4, cfg.feature_dim)), phys,
+                    num_steps=5, physics_steps=2, train_steps=5, use_gradient=False)  # fmt: skip
+    assert all(float(jnp.abs(g).max()) == 0.0 for g in seen)
+    with pytest.raises(ValueError, match="physics_steps"):
+        P.guided_sample(apply, p, jax.random.PRNGKey(0), mu, mu, mu, phys, num_steps=3, physics_steps=3, train_steps=5)
+
+
+# -- the compiled capture on the shipped weights (one compile, CPU) --------------------
+@pytest.fixture(scope="module")
+def shipped():
+    return P.load_models(**P.default_model_paths())
+
+
+@pytest.mark.slow
+def test_compiled_capture_runs_and_does_not_retrace(shipped):
+    models, params = shipped
+    bank = MotionBank.load()
+    m = next(mo for mo, info in bank.clips("heldout", mirror=False) if info["name"] == "cmubvh_131_03")
+    T = 70
+    off, lm = feat.default_offsets(np.asarray(models.spec.shape))
+    from mjxmocap.vision import synthetic as syn
+
+    s = syn.synthesize(jax.random.PRNGKey(1), m.root_trans[:T], m.rot6d[:T], off, lm, models.dn_cfg.obs)
+    kw, cw = P.window_batch(np.asarray(s.kp2d), np.asarray(s.conf), models.window, 32)
+    traces = []
+
+    def counted(*a):
+        traces.append(1)
+        return P.make_capture(models)(*a)
+
+    cap = jax.jit(counted)
+    cam = jax.tree.map(lambda a: jnp.asarray(a)[None], s.camera)
+    args = (params, jax.random.PRNGKey(0), jnp.asarray(kw)[None], jnp.asarray(cw)[None], cam)
+    out = jax.block_until_ready(cap(*args))
+    out2 = jax.block_until_ready(cap(params, jax.random.PRNGKey(1), *args[2:]))
+    assert len(traces) == 1
+    NW = P.num_windows(T, models.window, 32)
+    assert out["qpos"].shape == (1, NW, models.window, models.spec.model.nq)
+    for v in (*out.values(), *out2.values()):
+        assert np.all(np.isfinite(np.asarray(v, np.float32)))
+    # the simulated humanoid stays on the floor: soles neither deep under it nor high above on average
+    sole = P.stitch(np.asarray(out["sole_height"][0]), T, 32)
+    assert sole.min() > -0.05 and np.median(sole.min(-1)) < 0.10
+    # the simulation stays near the kinematic estimate on most frames
+    assert float(np.mean(out["success"])) > 0.5
+
+
+# -- the CLI end to end on a few seconds of the bundled clip ----------------------------
+@pytest.mark.slow
+def test_infer_cli_on_the_demo_clip(tmp_path):
+    from mjxmocap import infer
+    from mjxmocap.export import read_motion_npz
+
+    out = tmp_path / "out"
+    rc = infer.main(["--video", DEMO, "--calib", CALIB, "--out", str(out), "--start-frame", "50",
+                     "--max-frames", "50", "--quiet"])  # fmt: skip
+    assert rc == 0
+    for name in ("motion.npz", "motion.bvh", "qpos.npy", "overlay.mp4", "render.mp4", "plots.png", "summary.json"):
+        assert (out / name).stat().st_size > 0, name
+    mot = read_motion_npz(out / "motion.npz")
+    assert np.all(np.isfinite(mot["joints"])) and mot["joints"].shape[1:] == (24, 3)
+    q = np.load(out / "qpos.npy")
+    assert q.shape[0] == mot["joints"].shape[0] and np.all(np.isfinite(q))
+    summary = json.loads((out / "summary.json").read_text())
+    assert 0.0 <= summary["success_rate"] <= 1.0
+    assert set(summary["timings_s"]) >= {"detect 2D", "compile capture", "capture (physics-guided diffusion)"}
+    # feet near the floor: the lowest foot joint over the clip is within 15 cm of z = 0
+    feet = mot["joints"][:, [7, 8, 10, 11], 2]
+    assert -0.05 < np.median(feet.min(-1)) < 0.15
+
+
+def test_infer_cli_errors(tmp_path, capsys):
+    from mjxmocap import infer
+
+    assert infer.main(["--video", str(tmp_path / "missing.mp4"), "--out", str(tmp_path)]) == 2
+    assert "error:" in capsys.readouterr().err
+    bad = tmp_path / "bad.toml"
+    bad.write_text("this is = = not toml")
+    assert infer.main(["--video", DEMO, "--calib", str(bad), "--out", str(tmp_path), "--max-frames", "1"]) in (2, 3)
+    assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--physics-steps", "5"]) == 2
+    assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--person-box", "1,2,3"]) == 2
