@@ -56,6 +56,7 @@ def main(argv=None) -> int:
     )
     kw, cw = P.window_batch(np.asarray(s.kp2d), np.asarray(s.conf), models.window, int(cfg.stride))
     rows = []
+    write = _writer(a, argv, models, T)
     for b in [int(x) for x in a.batches.split(",")]:
         capture = jax.jit(P.make_capture(models, cfg))
         kp = jnp.asarray(np.repeat(kw[None], b, 0))
@@ -76,20 +77,28 @@ def main(argv=None) -> int:
         rows.append(row)
         print(f"batch {b:5d}: compile {t_compile:6.1f} s, run {run:7.2f} s -> {row['frames_per_s']:9.1f} frames/s",
               flush=True)  # fmt: skip
-    res = {
-        "command": " ".join(["python -m experiments.bench_capture", *(argv if argv is not None else sys.argv[1:])]),
-        "device": str(jax.devices()[0]), "platform": jax.default_backend(), "host": platform.node(),
-        "cpus": os.cpu_count(), "clip_frames": T, "num_steps": a.steps, "physics_steps": a.physics_steps,
-        "weights": {k: os.path.relpath(v, P.REPO) for k, v in models.paths.items()}, "rows": rows,
-        "clip_10s_after_compile_s": next((r["run_s"] for r in rows if r["batch"] == 1), None),
-        "clip_10s_compile_s": next((r["compile_s"] for r in rows if r["batch"] == 1), None),
-    }  # fmt: skip
-    out = a.out or os.path.join(P.REPO, "experiments", "results", f"bench_capture_{jax.default_backend()}.json")
-    os.makedirs(os.path.dirname(out), exist_ok=True)
-    with open(out, "w") as f:
-        json.dump(res, f, indent=2)
-    print("wrote", out)
+        write(rows)  # after every row: a run cut short keeps what it measured
+    write(rows)
     return 0
+
+
+def _writer(a, argv, models, T):
+    def write(rows):
+        res = {
+            "command": " ".join(["python -m experiments.bench_capture", *(argv if argv is not None else sys.argv[1:])]),
+            "device": str(jax.devices()[0]), "platform": jax.default_backend(), "host": platform.node(),
+            "cpus": os.cpu_count(), "clip_frames": T, "num_steps": a.steps, "physics_steps": a.physics_steps,
+            "weights": {k: os.path.relpath(v, P.REPO) for k, v in models.paths.items()}, "rows": rows,
+            "clip_10s_after_compile_s": next((r["run_s"] for r in rows if r["batch"] == 1), None),
+            "clip_10s_compile_s": next((r["compile_s"] for r in rows if r["batch"] == 1), None),
+        }  # fmt: skip
+        out = a.out or os.path.join(P.REPO, "experiments", "results", f"bench_capture_{jax.default_backend()}.json")
+        os.makedirs(os.path.dirname(out), exist_ok=True)
+        with open(out, "w") as f:
+            json.dump(res, f, indent=2)
+        print("wrote", out, flush=True)
+
+    return write
 
 
 if __name__ == "__main__":

@@ -109,7 +109,14 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
             finite = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
             ok = finite & (dist <= fail_distance)
             if reset_on_fail:
-                fresh = state_at(env, ref.qpos[f], ref.qvel[f], f)
+                # Re-initialise on the reference without a second mjx.forward in
+                # the loop (compile time): qpos / qvel are what the next mjx.step
+                # reads, and the body poses the observation reads are the
+                # reference's FK, which equals MuJoCo's (tested in test_humanoid).
+                body = np.asarray(spec.body_ids)
+                dr = d.replace(qpos=ref.qpos[f], qvel=ref.qvel[f], xpos=d.xpos.at[body].set(ref.body_pos[f]),
+                               xmat=d.xmat.at[body].set(ref.body_rot[f]))  # fmt: skip
+                fresh = s1.replace(pipeline_state=dr, obs=env._observe(dr, s1.info))
                 s1 = jax.tree.map(lambda a_, b_: jnp.where(ok, a_, b_), s1, fresh)
             return s1, measure(s1.pipeline_state, f, ok)
 
