@@ -115,6 +115,8 @@ def run(args, log=print) -> dict:
 
     timings: dict = {}
     os.makedirs(args.out, exist_ok=True)
+    if not args.no_compile_cache:
+        log(f"compile cache: {P.enable_compile_cache()}")
     info = vio.read_video_info(args.video)
     log(f"video {args.video}: {info.width}x{info.height}, {info.fps:.2f} fps, {info.num_frames} frames")
     cam0, cam_desc = intrinsics(args, info.width, info.height)  # bad calib fails before the long stages
@@ -147,7 +149,7 @@ def run(args, log=print) -> dict:
     cfg.mode, cfg.num_steps, cfg.physics_steps = args.mode, args.steps, args.physics_steps
     W, S = models.window, int(cfg.stride)
     kp2d, conf = np.asarray(det30.kp2d, np.float32), np.asarray(det30.conf, np.float32)
-    kpw, cfw = P.window_batch(kp2d, conf, W, S)
+    kpw, cfw = P.window_batch(kp2d, conf, W, S, P.padded_windows(len(kp2d), W, S))
     T = kp2d.shape[0]
 
     with stage("floor and camera", timings, log):
@@ -172,7 +174,8 @@ def run(args, log=print) -> dict:
         compiled = capture.lower(*inputs).compile()
     with stage("capture (physics-guided diffusion)", timings, log):
         out = jax.block_until_ready(compiled(*inputs))
-        log(f"  {kpw.shape[0]} windows of {W} frames, mode {cfg.mode}, T = {cfg.num_steps}, s = {cfg.physics_steps}")
+        log(f"  {P.num_windows(T, W, S)} windows (padded to {kpw.shape[0]}) of {W} frames, mode {cfg.mode}, "
+            f"T = {cfg.num_steps}, s = {cfg.physics_steps}")
     o = {k: P.stitch(np.asarray(v[0]), T, S) for k, v in out.items() if k != "loss_2d"}
 
     with stage("resample to video fps", timings, log):
@@ -250,6 +253,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-render", action="store_true")
     ap.add_argument("--no-overlay", action="store_true")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
+    ap.add_argument("--no-compile-cache", action="store_true", help="do not read / write the XLA compile cache")
     return ap
 
 

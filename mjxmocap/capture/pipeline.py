@@ -97,8 +97,9 @@ class Models:
     paths: dict
 
 
-def load_models(vae_path: str, denoiser_path: str, policy_path: str) -> tuple[Models, dict]:
-    """(Models, params {vae, denoiser, policy}) from shipped or trained checkpoints."""
+def load_models(vae: str, denoiser: str, policy: str) -> tuple[Models, dict]:
+    """(Models, params {vae, denoiser, policy}) from checkpoint paths (msgpack + JSON beside each)."""
+    vae_path, denoiser_path, policy_path = vae, denoiser, policy
     for p in (vae_path, denoiser_path, policy_path):
         if not os.path.exists(p) or not os.path.exists(os.path.splitext(p)[0] + ".json"):
             raise ValueError(f"model file {p!r} (and its .json beside it) not found")
@@ -111,6 +112,26 @@ def load_models(vae_path: str, denoiser_path: str, policy_path: str) -> tuple[Mo
     models = Models(vae_cfg, dn_cfg, pcfg, spec, obs, act, int(vae_cfg.window),
                     {"vae": vae_path, "denoiser": denoiser_path, "policy": policy_path})  # fmt: skip
     return models, {"vae": vae_params, "denoiser": dn_params, "policy": pparams}
+
+
+def enable_compile_cache(path: str | None = None) -> str:
+    """Persist compiled programs (XLA's cache) so a second run skips most of the compile.
+
+    Default folder: $MJXMOCAP_CACHE or ~/.cache/mjxmocap/xla. Measured on the
+    2-core CPU: the MJX step program compiles in 51 s cold, 11 s from the cache.
+    """
+    default = os.path.join(os.path.expanduser("~"), ".cache", "mjxmocap", "xla")
+    path = path or os.environ.get("MJXMOCAP_CACHE") or default
+    os.makedirs(path, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)
+    return path
+
+
+def padded_windows(num_frames: int, window: int, stride: int, multiple: int = 4) -> int:
+    """Window count rounded up to a multiple (shape buckets: clips of similar length share a compiled program)."""
+    n = num_windows(num_frames, window, stride)
+    return -(-n // multiple) * multiple
 
 
 def default_model_paths() -> dict:
@@ -199,13 +220,13 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
     _, encode, _ = vaelib.make_vae(models.vae_cfg)
     _, apply = dn.make_denoiser(models.dn_cfg.model)
     offsets, lm_off = feat.default_offsets(np.asarray(spec.shape))
-    track = tracklib.make_tracker(models.policy_cfg, spec, models.obs_size, models.action_size,
-                                  fail_distance=c.fail_distance, reset_on_fail=c.reset_on_fail,
-                                  contact_height=c.contact_height)  # fmt: skip
+    S = int(c.stride)
+    init_start, track = tracklib.make_tracker(models.policy_cfg, spec, models.obs_size, models.action_size,
+                                              fail_distance=c.fail_distance, reset_on_fail=c.reset_on_fail,
+                                              contact_height=c.contact_height, save_frame=S)  # fmt: skip
     fps = float(models.policy_cfg.env.control_hz)
     K = int(c.num_steps)
     s = 0 if c.mode in ("denoise", "vae") else int(c.physics_steps)
-    S = int(c.stride)
     W = models.window
     if not 1 <= S <= W - 2:
         raise ValueError(f"stride must be in [1, window - 2] = [1, {W - 2}], got {S}")
@@ -221,7 +242,7 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
             root, r6 = jax.vmap(feat.motion_from_camera)(x, camera)
             rm = rot.rot6d_to_matrix(r6)
             ref = jax.vmap(lambda r, t: reflib.reference_from_motion(spec, r, t, fps, offsets))(rm, root)
-            tr = jax.vmap(track, in_axes=(None, 0, 0))(params["policy"], ref, start)
+            tr, nxt = jax.vmap(track, in_axes=(None, 0, 0))(params["policy"], ref, start)
             lms = kin.landmarks_from_joints(tr.body_pos, tr.body_rot, lm_off)  # world [B, W, L, 3]
             lms_c = jnp.einsum("bij,btlj->btli", camera.R, lms) + camera.t[:, None, None, :]
             grad = jax.vmap(jax.grad(loss2d), in_axes=(0, 0, 0, 0, None))(lms_c, kp2d, conf, camera, c.min_depth)
@@ -229,18 +250,17 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
             rm_sim, root_sim = hu.pose_from_qpos(spec, tr.qpos)
             x_sim = jax.vmap(feat.motion_to_camera)(root_sim, rot.matrix_to_rot6d(rm_sim), camera)
             loss = jax.vmap(loss2d, in_axes=(0, 0, 0, 0, None))(lms_c, kp2d, conf, camera, c.min_depth)
-            return grad.reshape(B, W, -1), x_sim, (tr, x_sim, loss)
+            return grad.reshape(B, W, -1), x_sim, (tr, x_sim, loss, nxt)
 
         if c.mode == "vae":
             x_kin = vaelib.sample(key, mu, sigma)
-            _, _, (tr, x_sim, loss) = physics_fn(x_kin)
+            _, _, (tr, x_sim, loss, nxt) = physics_fn(x_kin)
         else:
-            x_kin, (tr, x_sim, loss), _ = guided_sample(
+            x_kin, (tr, x_sim, loss, nxt), _ = guided_sample(
                 apply, params["denoiser"], key, mu, sigma, feats, physics_fn, num_steps=K, physics_steps=s,
                 train_steps=int(models.dn_cfg.model.steps), deterministic=bool(c.deterministic),
                 use_gradient=c.mode == "full",
             )  # fmt: skip
-        nxt = (tr.qpos[:, S], tr.qvel[:, S], jnp.ones((B,), bool))
         out = {"x_kin": x_kin, "x_sim": x_sim, "qpos": tr.qpos, "joints": tr.body_pos, "success": tr.success,
                "contacts": tr.contacts, "sole_height": tr.sole_height, "loss_2d": loss}  # fmt: skip
         return out, nxt
@@ -249,8 +269,7 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
         B, NW = kp2d.shape[:2]
         if kp2d.shape[2] != W:
             raise ValueError(f"windows must have the VAE's {W} frames, got {kp2d.shape[2]}")
-        nq, nv = spec.model.nq, spec.model.nv
-        start = (jnp.zeros((B, nq)), jnp.zeros((B, nv)), jnp.zeros((B,), bool))
+        start = init_start(B)
 
         def body(carry, inp):
             start, key = carry
@@ -276,10 +295,14 @@ def num_windows(num_frames: int, window: int, stride: int) -> int:
     return 1 + math.ceil((num_frames - window) / stride)
 
 
-def window_batch(kp2d: np.ndarray, conf: np.ndarray, window: int, stride: int) -> tuple[np.ndarray, np.ndarray]:
-    """[T, L, 2], [T, L] -> [NW, W, L, 2], [NW, W, L]; frames past the end repeat the last one with conf 0."""
+def window_batch(kp2d: np.ndarray, conf: np.ndarray, window: int, stride: int,
+                 num: int | None = None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """[T, L, 2], [T, L] -> [NW, W, L, 2], [NW, W, L]; frames past the end repeat the last one with conf 0.
+
+    ``num``: number of windows (default: just enough; more pads with undetected frames).
+    """
     T = kp2d.shape[0]
-    nw = num_windows(T, window, stride)
+    nw = num_windows(T, window, stride) if num is None else int(num)
     total = (nw - 1) * stride + window
     idx = np.minimum(np.arange(total), T - 1)
     kp, cf = kp2d[idx], conf[idx].copy()

@@ -58,12 +58,25 @@ def sole_lowest(spec, geom_xpos: jax.Array, geom_xmat: jax.Array) -> jax.Array:
 
 
 def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_distance: float = 0.5,
-                 reset_on_fail: bool = True, contact_height: float = 0.03):  # fmt: skip
-    """``track(policy_params, ref, start=None) -> Tracked`` for one window (see module doc).
+                 reset_on_fail: bool = True, contact_height: float = 0.03, save_frame: int = -1):  # fmt: skip
+    """``(init_start, track)`` for one window (see module doc).
+
+    - ``init_start(batch) -> start``: "no carried state" for ``batch`` humanoids;
+    - ``track(policy_params, ref, start) -> (Tracked, next_start)``: ``start``
+      is (mjx.Data, use [] bool); ``next_start`` holds the simulated state
+      at window frame ``save_frame`` (-1 = the last), ready for the next
+      window of the clip.
 
     ``policy_cfg``: the policy's training config (its env config is used,
-    with reference noise and reset noise off). ``start``: None or a tuple
-    (qpos [nq], qvel [nv], use [] bool).
+    with reference noise and reset noise off).
+
+    The program holds one ``mjx.step`` and no ``mjx.forward`` (CPU compile
+    time): a start on the reference sets qpos / qvel, which is all the next
+    step reads, and the body poses the first observation reads from the
+    reference's FK, which equals MuJoCo's (tested in test_humanoid); a
+    carried start is a whole simulated state. Only the sole heights of a
+    reference start's frame 0 are not simulated (reported as the reference's
+    pose would put them: not measured, so contacts there are False).
     """
     ecfg = policy_cfg.env.copy_and_resolve_references()
     ecfg.noise.enabled = False
@@ -73,56 +86,58 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
     if base_env.observation_size != obs_size:
         raise ValueError(f"policy expects {obs_size} observations, the env gives {base_env.observation_size}")
     mx = base_env._mx
+    body_ids = np.asarray(spec.body_ids)
     zero = jnp.zeros((), jnp.float32)
     metric_keys = ("r_pos", "r_rot", "r_vel", "r_angvel", "power", "mean_err", "max_err")
+    k0 = jax.random.PRNGKey(0)
 
-    def state_at(env, qpos, qvel, frame):
-        data = mjx.forward(mx, mjx.make_data(mx).replace(qpos=qpos, qvel=qvel))
-        k0 = jax.random.PRNGKey(0)
-        info = {"frame": jnp.asarray(frame, jnp.int32), "clip": jnp.zeros((), jnp.int32), "noise_key": k0,
-                "noise_params": jnp.zeros(10), "rng": k0}  # fmt: skip
-        return brax_base.State(data, env._observe(data, info), zero, zero, {k: zero for k in metric_keys}, info)
+    def on_reference(d, ref, f):
+        """State d moved onto the reference at frame f (qpos, qvel, body poses)."""
+        return d.replace(qpos=ref.qpos[f], qvel=ref.qvel[f], xpos=d.xpos.at[body_ids].set(ref.body_pos[f]),
+                         xmat=d.xmat.at[body_ids].set(ref.body_rot[f]))  # fmt: skip
 
-    def track(policy_params, ref: reflib.Reference, start=None) -> Tracked:
+    def init_start(batch: int):
+        d = mjx.make_data(mx)
+        return jax.tree.map(lambda a: jnp.broadcast_to(a, (batch, *a.shape)), d), jnp.zeros((batch,), bool)
+
+    def measure(d, ok, simulated=True):
+        sole = sole_lowest(spec, d.geom_xpos, d.geom_xmat)
+        sole = jnp.stack([jnp.minimum(sole[0], sole[2]), jnp.minimum(sole[1], sole[3])])
+        contacts = (sole < contact_height) & simulated
+        return Tracked(qpos=d.qpos, qvel=d.qvel, body_pos=d.xpos[body_ids], body_rot=d.xmat[body_ids], success=ok,
+                       contacts=contacts, sole_height=sole)  # fmt: skip
+
+    def track(policy_params, ref: reflib.Reference, start):
         env = copy.copy(base_env)
         env.ref = ref  # the env reads its reference by index: a traced one works
         policy = trainlib.make_policy_fn(policy_cfg, policy_params, obs_size, action_size, deterministic=True)
-        q0, v0 = ref.qpos[0], ref.qvel[0]
-        if start is not None:
-            sq, sv, use = start
-            q0, v0 = jnp.where(use, sq, q0), jnp.where(use, sv, v0)
-        s0 = state_at(env, q0, v0, 0)
+        W = ref.qpos.shape[0]
+        save = W - 1 if save_frame < 0 else int(save_frame)
+        d_start, use = start
+        d0 = jax.tree.map(lambda a, b: jnp.where(use, a, b), d_start, on_reference(d_start, ref, 0))
+        info = {"frame": jnp.zeros((), jnp.int32), "clip": jnp.zeros((), jnp.int32), "noise_key": k0,
+                "noise_params": jnp.zeros(10), "rng": k0}  # fmt: skip
+        s0 = brax_base.State(d0, env._observe(d0, info), zero, zero, {k: zero for k in metric_keys}, info)
 
-        def measure(d, f, ok):
-            sole = sole_lowest(spec, d.geom_xpos, d.geom_xmat)
-            sole = jnp.stack([jnp.minimum(sole[0], sole[2]), jnp.minimum(sole[1], sole[3])])
-            body = np.asarray(spec.body_ids)
-            return Tracked(qpos=d.qpos, qvel=d.qvel, body_pos=d.xpos[body], body_rot=d.xmat[body], success=ok,
-                           contacts=sole < contact_height, sole_height=sole)  # fmt: skip
-
-        def body(s, _):
-            a, _ = policy(s.obs, jax.random.PRNGKey(0))
+        def body(carry, _):
+            s, saved = carry
+            a, _ = policy(s.obs, k0)
             s1 = env.step(s, a)
             f = s1.info["frame"]
             d = s1.pipeline_state
-            dist = jnp.mean(jnp.linalg.norm(d.xpos[np.asarray(spec.body_ids)] - ref.body_pos[f], axis=-1))
+            dist = jnp.mean(jnp.linalg.norm(d.xpos[body_ids] - ref.body_pos[f], axis=-1))
             finite = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
             ok = finite & (dist <= fail_distance)
             if reset_on_fail:
-                # Re-initialise on the reference without a second mjx.forward in
-                # the loop (compile time): qpos / qvel are what the next mjx.step
-                # reads, and the body poses the observation reads are the
-                # reference's FK, which equals MuJoCo's (tested in test_humanoid).
-                body = np.asarray(spec.body_ids)
-                dr = d.replace(qpos=ref.qpos[f], qvel=ref.qvel[f], xpos=d.xpos.at[body].set(ref.body_pos[f]),
-                               xmat=d.xmat.at[body].set(ref.body_rot[f]))  # fmt: skip
+                dr = on_reference(d, ref, f)
                 fresh = s1.replace(pipeline_state=dr, obs=env._observe(dr, s1.info))
                 s1 = jax.tree.map(lambda a_, b_: jnp.where(ok, a_, b_), s1, fresh)
-            return s1, measure(s1.pipeline_state, f, ok)
+            saved = jax.tree.map(lambda a_, b_: jnp.where(f == save, a_, b_), s1.pipeline_state, saved)
+            return (s1, saved), measure(s1.pipeline_state, ok)
 
-        W = ref.qpos.shape[0]
-        _, rest = jax.lax.scan(body, s0, None, length=W - 1)
-        first = measure(s0.pipeline_state, 0, jnp.asarray(True))
-        return jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
+        (_, saved), rest = jax.lax.scan(body, (s0, d0), None, length=W - 1)
+        first = measure(d0, jnp.asarray(True), simulated=use)
+        tracked = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
+        return tracked, (saved, jnp.ones((), bool))
 
-    return track
+    return init_start, track
