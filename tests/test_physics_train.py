@@ -84,3 +84,23 @@ def test_overrides_and_config_errors(tmp_path):
     with pytest.raises(ValueError, match="key.sub=value"):
         train.apply_overrides(train.default_config(), ["ppo.num_envs"])
     assert train.main(["--config", str(tmp_path / "missing.py")]) == 2
+
+
+def test_policy_export_drops_the_value_net_and_loads_back(tmp_path):
+    cfg = train.default_config().copy_and_resolve_references()
+    cfg.network.policy_hidden = (16, 8)
+    cfg.network.value_hidden = (16, 8)
+    tmpl = train.params_template(cfg, 5, 3)
+    key = jax.random.PRNGKey(1)
+    params = jax.tree.map(lambda a: a + jax.random.normal(key, jnp.shape(a)), tmpl)
+    src = str(tmp_path / "full.msgpack")
+    train.save_params(src, params, {"total_env_steps": 7, "obs_size": 5, "action_size": 3})
+    dst = str(tmp_path / "ship.msgpack")
+    train.export_policy(src, dst)
+    back = train.load_params(dst, tmpl)
+    for a, b in zip(jax.tree.leaves(back[:2]), jax.tree.leaves(params[:2]), strict=True):
+        assert np.asarray(a).dtype == np.asarray(b).dtype
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=2e-3, atol=2e-3)  # float16 policy
+    for a, b in zip(jax.tree.leaves(back[2]), jax.tree.leaves(tmpl[2]), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))  # value net: the template's
+    assert (tmp_path / "ship.json").exists()

@@ -36,7 +36,10 @@ nvidia-smi --query-gpu=name,memory.used,memory.total --format=csv
   python3 experiments/gpu/export_params.py /tmp/lift $OUT/lift
 ) > /tmp/lift.log 2>&1 &
 LIFT=$!
+# resume from the carried checkpoint, else from RESUME_FROM (e.g. the shipped
+# assets/policy/tracking_policy.msgpack: policy + normaliser, value net restarts)
 RES=""
+[ -n "${RESUME_FROM:-}" ] && RES="--resume $RESUME_FROM"
 [ -f $IN/policy/policy_latest.msgpack ] && RES="--resume $IN/policy/policy_latest.msgpack"
 XLA_PYTHON_CLIENT_MEM_FRACTION=0.6 timeout $SECS python3 -m mjxmocap.physics.train \
   --config experiments/train_policy_gpu.py --out $OUT/policy $RES > $OUT/log.txt 2>&1

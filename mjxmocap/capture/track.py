@@ -27,6 +27,7 @@ import copy
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 from brax.envs import base as brax_base
 from flax import struct
@@ -48,13 +49,25 @@ class Tracked:
     sole_height: jax.Array  # [W, 2] m, lowest sole point per foot
 
 
-def sole_lowest(spec, geom_xpos: jax.Array, geom_xmat: jax.Array) -> jax.Array:
-    """Lowest z of each foot box [..., 4] (l_ankle, r_ankle, l_foot, r_foot) from geom poses."""
+def sole_lowest(spec, xpos: jax.Array, xmat: jax.Array) -> jax.Array:
+    """Lowest z of each foot box [..., 4] (l_ankle, r_ankle, l_foot, r_foot) from BODY poses.
+
+    Body poses (not MuJoCo's geom poses) so that a state put on the
+    reference by FK, whose geom poses are stale until the next step, is
+    measured right. xpos [..., nbody, 3], xmat [..., nbody, 3, 3].
+    """
+    m = spec.model
     ids = np.asarray(spec.foot_geom_ids)
-    half = jnp.asarray(spec.model.geom_size[ids])  # [4, 3]
-    z = geom_xpos[..., ids, 2]
-    rz = geom_xmat[..., ids, 2, :]  # third row: world z of each box axis
-    return z - jnp.sum(jnp.abs(rz) * half, -1)
+    bid = m.geom_bodyid[ids]
+    local_r = np.zeros((len(ids), 9))
+    for i, g in enumerate(ids):
+        mujoco.mju_quat2Mat(local_r[i], m.geom_quat[g])
+    local_r = jnp.asarray(local_r.reshape(-1, 3, 3), jnp.float32)
+    half = jnp.asarray(m.geom_size[ids], jnp.float32)  # [4, 3]
+    R = xmat[..., bid, :, :]
+    centre = xpos[..., bid, :] + jnp.einsum("...gij,gj->...gi", R, jnp.asarray(m.geom_pos[ids], jnp.float32))
+    gz = jnp.einsum("...gj,gjk->...gk", R[..., 2, :], local_r)  # world z row of each box's axes
+    return centre[..., 2] - jnp.sum(jnp.abs(gz) * half, -1)
 
 
 def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_distance: float = 0.5,
@@ -74,9 +87,7 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
     time): a start on the reference sets qpos / qvel, which is all the next
     step reads, and the body poses the first observation reads from the
     reference's FK, which equals MuJoCo's (tested in test_humanoid); a
-    carried start is a whole simulated state. Only the sole heights of a
-    reference start's frame 0 are not simulated (reported as the reference's
-    pose would put them: not measured, so contacts there are False).
+    carried start is a whole simulated state.
     """
     ecfg = policy_cfg.env.copy_and_resolve_references()
     ecfg.noise.enabled = False
@@ -92,18 +103,26 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
     k0 = jax.random.PRNGKey(0)
 
     def on_reference(d, ref, f):
-        """State d moved onto the reference at frame f (qpos, qvel, body poses)."""
-        return d.replace(qpos=ref.qpos[f], qvel=ref.qvel[f], xpos=d.xpos.at[body_ids].set(ref.body_pos[f]),
-                         xmat=d.xmat.at[body_ids].set(ref.body_rot[f]))  # fmt: skip
+        """State d moved onto the reference at frame f (qpos, qvel, body poses).
+
+        A reference whose feet are under the floor (an estimate can be) is
+        lifted until the lowest sole touches it: starting inside the floor
+        would make the contact solver throw the humanoid out.
+        """
+        xpos = d.xpos.at[body_ids].set(ref.body_pos[f])
+        xmat = d.xmat.at[body_ids].set(ref.body_rot[f])
+        lift = jnp.maximum(-jnp.min(sole_lowest(spec, xpos, xmat)), 0.0)
+        up = jnp.zeros(3).at[2].set(lift)
+        return d.replace(qpos=ref.qpos[f].at[2].add(lift), qvel=ref.qvel[f], xpos=xpos.at[body_ids].add(up), xmat=xmat)
 
     def init_start(batch: int):
         d = mjx.make_data(mx)
         return jax.tree.map(lambda a: jnp.broadcast_to(a, (batch, *a.shape)), d), jnp.zeros((batch,), bool)
 
-    def measure(d, ok, simulated=True):
-        sole = sole_lowest(spec, d.geom_xpos, d.geom_xmat)
+    def measure(d, ok):
+        sole = sole_lowest(spec, d.xpos, d.xmat)
         sole = jnp.stack([jnp.minimum(sole[0], sole[2]), jnp.minimum(sole[1], sole[3])])
-        contacts = (sole < contact_height) & simulated
+        contacts = sole < contact_height
         return Tracked(qpos=d.qpos, qvel=d.qvel, body_pos=d.xpos[body_ids], body_rot=d.xmat[body_ids], success=ok,
                        contacts=contacts, sole_height=sole)  # fmt: skip
 
@@ -136,7 +155,7 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
             return (s1, saved), measure(s1.pipeline_state, ok)
 
         (_, saved), rest = jax.lax.scan(body, (s0, d0), None, length=W - 1)
-        first = measure(d0, jnp.asarray(True), simulated=use)
+        first = measure(d0, jnp.asarray(True))
         tracked = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
         return tracked, (saved, jnp.ones((), bool))
 
