@@ -27,7 +27,6 @@ import copy
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 from brax.envs import base as brax_base
 from flax import struct
@@ -36,6 +35,7 @@ from mujoco import mjx
 from mjxmocap.physics import env as envlib
 from mjxmocap.physics import reference as reflib
 from mjxmocap.physics import train as trainlib
+from mjxmocap.physics.env import sole_lowest  # noqa: F401 (re-exported)
 
 
 @struct.dataclass
@@ -47,27 +47,6 @@ class Tracked:
     success: jax.Array  # [W] bool: tracking held at this frame
     contacts: jax.Array  # [W, 2] bool: left, right foot on the floor
     sole_height: jax.Array  # [W, 2] m, lowest sole point per foot
-
-
-def sole_lowest(spec, xpos: jax.Array, xmat: jax.Array) -> jax.Array:
-    """Lowest z of each foot box [..., 4] (l_ankle, r_ankle, l_foot, r_foot) from BODY poses.
-
-    Body poses (not MuJoCo's geom poses) so that a state put on the
-    reference by FK, whose geom poses are stale until the next step, is
-    measured right. xpos [..., nbody, 3], xmat [..., nbody, 3, 3].
-    """
-    m = spec.model
-    ids = np.asarray(spec.foot_geom_ids)
-    bid = m.geom_bodyid[ids]
-    local_r = np.zeros((len(ids), 9))
-    for i, g in enumerate(ids):
-        mujoco.mju_quat2Mat(local_r[i], m.geom_quat[g])
-    local_r = jnp.asarray(local_r.reshape(-1, 3, 3), jnp.float32)
-    half = jnp.asarray(m.geom_size[ids], jnp.float32)  # [4, 3]
-    R = xmat[..., bid, :, :]
-    centre = xpos[..., bid, :] + jnp.einsum("...gij,gj->...gi", R, jnp.asarray(m.geom_pos[ids], jnp.float32))
-    gz = jnp.einsum("...gj,gjk->...gk", R[..., 2, :], local_r)  # world z row of each box's axes
-    return centre[..., 2] - jnp.sum(jnp.abs(gz) * half, -1)
 
 
 def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_distance: float = 0.5,

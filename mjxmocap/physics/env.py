@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 from brax.envs import base as brax_base
 from ml_collections import ConfigDict
@@ -87,6 +88,27 @@ def tracking_reward(w: ConfigDict, fps: float, pos0, rot0, pos1, rot1, ref_pos, 
         "r_angvel": w.w_angvel * jnp.exp(-w.k_angvel * err_angvel),
     }
     return sum(terms.values()) - w.w_power * power, terms, dist
+
+
+def sole_lowest(spec, xpos: jax.Array, xmat: jax.Array) -> jax.Array:
+    """Lowest z of each foot box [..., 4] (l_ankle, r_ankle, l_foot, r_foot) from BODY poses.
+
+    Body poses (not MuJoCo's geom poses) so that a state put on the
+    reference by FK, whose geom poses are stale until the next step, is
+    measured right. xpos [..., nbody, 3], xmat [..., nbody, 3, 3].
+    """
+    m = spec.model
+    ids = np.asarray(spec.foot_geom_ids)
+    bid = m.geom_bodyid[ids]
+    local_r = np.zeros((len(ids), 9))
+    for i, g in enumerate(ids):
+        mujoco.mju_quat2Mat(local_r[i], m.geom_quat[g])
+    local_r = jnp.asarray(local_r.reshape(-1, 3, 3), jnp.float32)
+    half = jnp.asarray(m.geom_size[ids], jnp.float32)  # [4, 3]
+    R = xmat[..., bid, :, :]
+    centre = xpos[..., bid, :] + jnp.einsum("...gij,gj->...gi", R, jnp.asarray(m.geom_pos[ids], jnp.float32))
+    gz = jnp.einsum("...gj,gjk->...gk", R[..., 2, :], local_r)  # world z row of each box's axes
+    return centre[..., 2] - jnp.sum(jnp.abs(gz) * half, -1)
 
 
 class TrackingEnv(brax_base.Env):

@@ -65,15 +65,6 @@ def _merge(cfg, d):
             cfg[k] = tuple(v) if isinstance(cur, tuple) else type(cur)(v) if cur is not None else v
 
 
-def _sole_lowest(spec, d_geom_xpos, d_geom_xmat):
-    """Lowest z of each foot box [.., 4] from geom centres / orientations."""
-    ids = np.asarray(spec.foot_geom_ids)
-    half = jnp.asarray(spec.model.geom_size[ids])  # [4, 3]
-    z = d_geom_xpos[..., ids, 2]
-    rz = d_geom_xmat[..., ids, 2, :]  # third row: world z of each box axis
-    return z - jnp.sum(jnp.abs(rz) * half, -1)
-
-
 def rollout_clips(env: envlib.TrackingEnv, policy, num_steps: int, noisy: bool, seed: int = 0):
     """Track every clip of env.ref from its frame 0 for num_steps steps (vmapped)."""
     ref = env.ref
@@ -98,7 +89,7 @@ def rollout_clips(env: envlib.TrackingEnv, policy, num_steps: int, noisy: bool, 
             a, _ = policy(s.obs, k)
             s = env.step(s, a)
             d = s.pipeline_state
-            out = (d.xpos[env._body], _sole_lowest(env.spec, d.geom_xpos, d.geom_xmat), s.info["frame"])
+            out = (d.xpos[env._body], envlib.sole_lowest(env.spec, d.xpos, d.xmat), s.info["frame"])
             return s, out
 
         keys = jax.random.split(key, num_steps)
