@@ -86,7 +86,7 @@ def _writer(a, argv, models, T):
     def write(rows):
         res = {
             "command": " ".join(["python -m experiments.bench_capture", *(argv if argv is not None else sys.argv[1:])]),
-            "device": str(jax.devices()[0]), "platform": jax.default_backend(), "host": platform.node(),
+            "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(), "host": platform.node(),
             "cpus": os.cpu_count(), "clip_frames": T, "num_steps": a.steps, "physics_steps": a.physics_steps,
             "weights": {k: os.path.relpath(v, P.REPO) for k, v in models.paths.items()}, "rows": rows,
             "clip_10s_after_compile_s": next((r["run_s"] for r in rows if r["batch"] == 1), None),
