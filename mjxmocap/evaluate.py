@@ -45,6 +45,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+from mjxmocap import parallel  # noqa: E402
 from mjxmocap.camera import camera_to_world  # noqa: E402
 from mjxmocap.capture import pipeline as P  # noqa: E402
 from mjxmocap.eval import metrics as M  # noqa: E402
@@ -105,21 +106,27 @@ def _batch_inputs(clips, window: int, stride: int):
         kw, cw = P.window_batch(kp, cf, window, stride)
         kps.append(kw[:nw])
         cfs.append(cw[:nw])
-    cams = jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x) for x in a]), *[c["camera"] for c in clips])
-    return jnp.asarray(np.stack(kps), jnp.float32), jnp.asarray(np.stack(cfs), jnp.float32), cams
+    cams = jax.tree.map(lambda *a: np.stack([np.asarray(x) for x in a]), *[c["camera"] for c in clips])
+    return np.stack(kps).astype(np.float32), np.stack(cfs).astype(np.float32), cams
 
 
-def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=print) -> dict:
-    capture = jax.jit(P.make_capture(models, cfg))
+def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=print, mesh=None) -> dict:
+    """One jitted capture call per batch of clips, split over ``mesh`` (all devices by default)."""
+    mesh = parallel.batch_mesh() if mesh is None else mesh
+    capture = parallel.shard_batched(P.make_capture(models, cfg), mesh, batched=(2, 3, 4))
+    params = parallel.put_replicated(params, mesh)
     off, _ = feat.default_offsets(np.asarray(models.spec.shape))
     W, S = models.window, int(cfg.stride)
     rows, t_compile, t_run, frames = [], None, 0.0, 0
     for b0 in range(0, len(clips), batch):
         group = clips[b0 : b0 + batch]
         kp, cf, cams = _batch_inputs(group, W, S)
+        # the clip count is padded to a multiple of the devices (repeats of the last clip, dropped after)
+        dev_in = parallel.put_batch(parallel.pad_batch((kp, cf, cams), parallel.padded_size(len(group), mesh)), mesh)
         t = time.time()
-        out = jax.block_until_ready(capture(params, jax.random.PRNGKey(seed + b0), kp, cf, cams))
+        out = jax.block_until_ready(capture(params, jax.random.PRNGKey(seed + b0), *dev_in))
         dt = time.time() - t
+        out = parallel.to_host(out)
         if t_compile is None:
             t_compile = dt  # first call: compile + run
         else:
@@ -180,6 +187,7 @@ def main(argv=None) -> int:
     ap.add_argument("--max-clips", type=int, default=0)
     ap.add_argument("--batch", type=int, default=16, help="clips per compiled call")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--devices", type=int, default=0, help="devices to split the batch over (0 = all)")
     ap.add_argument("--vae")
     ap.add_argument("--denoiser")
     ap.add_argument("--policy")
@@ -189,7 +197,9 @@ def main(argv=None) -> int:
     ap.add_argument("--subjects", default="S9,S11")
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
+    parallel.initialize_distributed()  # several processes (JAX_COORDINATOR_ADDRESS, SLURM, MPI); else nothing
     try:
+        mesh = parallel.batch_mesh(a.devices or None)
         modes = a.modes.split(",")
         for m in modes:
             if m not in P.MODES:
@@ -209,16 +219,18 @@ def main(argv=None) -> int:
     except (ValueError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    print(f"{len(clips)} clips, {sum(len(c['kp2d']) for c in clips)} frames; device {jax.devices()[0]}")
+    print(f"{len(clips)} clips, {sum(len(c['kp2d']) for c in clips)} frames; "
+          f"{mesh.devices.size} x {jax.devices()[0].device_kind}")
     results = {}
     for mode in modes:
         cfg = P.default_config().copy_and_resolve_references()
         cfg.mode, cfg.num_steps, cfg.physics_steps = mode, a.steps, a.physics_steps
-        results[mode] = evaluate_mode(models, params, clips, cfg, a.batch, a.seed)
+        results[mode] = evaluate_mode(models, params, clips, cfg, a.batch, a.seed, mesh=mesh)
     print(format_table(results))
     out = a.out or os.path.join(REPO, "experiments", "results", f"capture_eval_{a.dataset}.json")
     doc = {"command": " ".join(["python -m mjxmocap.evaluate", *(argv if argv is not None else sys.argv[1:])]),
-           "device": str(jax.devices()[0]), "host": platform.node(), "cpus": os.cpu_count(),
+           "device": str(jax.devices()[0].device_kind), "devices": int(mesh.devices.size),
+           "host": platform.node(), "cpus": os.cpu_count(),
            "weights": {k: os.path.relpath(v, REPO) for k, v in models.paths.items()},
            "camera": "true camera (synthetic)" if a.dataset == "bank" else "dataset cameras",
            "helper_forces": "none", "steps": a.steps, "physics_steps": a.physics_steps,

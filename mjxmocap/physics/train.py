@@ -142,6 +142,10 @@ def default_config() -> ConfigDict:
     c.ppo.run_evals = True
     c.ppo.log_training_metrics = False
     c.ppo.training_metrics_steps = 1_000_000
+    # Data parallel over devices is Brax PPO's own: pmap over each host's
+    # devices (0 = all of them) x every process of a jax.distributed launch;
+    # envs and minibatches are split across them, gradients averaged.
+    c.ppo.max_devices_per_host = 0
     c.seed = 0
     return c.lock()
 
@@ -257,6 +261,23 @@ def make_policy_fn(cfg: ConfigDict, params, obs_size: int, action_size: int, det
     return ppo_networks.make_inference_fn(nets)(params[:2], deterministic=deterministic)
 
 
+def check_devices(cfg: ConfigDict) -> int:
+    """Devices Brax PPO will train on (this host's, capped, x processes); clear errors for bad splits."""
+    p = cfg.ppo
+    local = jax.local_device_count()
+    if int(p.max_devices_per_host) > 0:
+        local = min(local, int(p.max_devices_per_host))
+    n = local * jax.process_count()
+    if int(p.num_envs) % n:
+        raise ValueError(f"ppo.num_envs={p.num_envs} must be a multiple of the {n} training devices")
+    if int(p.batch_size) * int(p.num_minibatches) % int(p.num_envs):
+        raise ValueError(f"ppo.batch_size x ppo.num_minibatches = {int(p.batch_size) * int(p.num_minibatches)} "
+                         f"must be a multiple of ppo.num_envs={p.num_envs}")  # fmt: skip
+    if int(p.batch_size) % n:
+        raise ValueError(f"ppo.batch_size={p.batch_size} must be a multiple of the {n} training devices")
+    return n
+
+
 def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, clips=None, env=None):
     """Run PPO; returns (params, summary dict). Checkpoints go to out_dir.
 
@@ -264,6 +285,7 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
     Brax Env keeping a PRNG key in ``info['rng']``) replaces the tracking env.
     """
     _ensure_device_put_replicated()
+    num_devices = check_devices(cfg)
     if env is None:
         spec = hu.build(cfg.env.humanoid)
         if clips is None:
@@ -282,12 +304,13 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         with open(os.path.splitext(resume)[0] + ".json") as f:
             prior_steps = int(json.load(f).get("total_env_steps", 0))
         log(f"resuming from {resume} ({prior_steps} env steps so far)")
-    log(f"obs {obs_size}, act {act_size}; device {jax.devices()[0]}")
+    log(f"obs {obs_size}, act {act_size}; {num_devices} x {jax.devices()[0].device_kind}")
     t0 = time.time()
     history = []
     meta_base = {
         "config": cfg.to_dict(), "clips": [i.get("name", "") for i in infos], "device": str(jax.devices()[0]),
-        "host": platform.node(), "obs_size": obs_size, "action_size": act_size,
+        "devices": num_devices, "processes": jax.process_count(), "host": platform.node(),
+        "obs_size": obs_size, "action_size": act_size,
     }  # fmt: skip
 
     def progress(step, metrics):
@@ -324,6 +347,7 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         num_eval_envs=int(p.num_eval_envs), network_factory=network_factory(cfg), seed=int(cfg.seed),
         progress_fn=progress, policy_params_fn=on_params, restore_params=restore, run_evals=bool(p.run_evals),
         log_training_metrics=bool(p.log_training_metrics), training_metrics_steps=int(p.training_metrics_steps),
+        max_devices_per_host=int(p.max_devices_per_host) or None,
     )  # fmt: skip
     summary = {**meta_base, "total_env_steps": (history[-1]["step"] if history else prior_steps),
                "wall_s": time.time() - t0, "history": history}  # fmt: skip
@@ -338,8 +362,12 @@ def main(argv=None):
     ap.add_argument("--resume", default=None, help="a policy_latest.msgpack to continue from")
     ap.add_argument("--set", nargs="*", default=[], help="config overrides key.sub=value")
     a = ap.parse_args(argv)
+    from mjxmocap import parallel
+
+    parallel.initialize_distributed()  # several processes (JAX_COORDINATOR_ADDRESS, SLURM, MPI); else nothing
     try:
         cfg = apply_overrides(load_config_file(a.config), a.set)
+        check_devices(cfg)
         if a.resume and not os.path.exists(a.resume):
             raise ValueError(f"--resume {a.resume!r} does not exist")
     except (ValueError, KeyError, AttributeError, FileNotFoundError) as e:

@@ -1,0 +1,114 @@
+"""Run in a subprocess by test_parallel.py with N virtual CPU devices (the flag must precede jax).
+
+    python tests/multidevice_check.py N OUT.json
+
+Compares, on the same inputs, one device against a mesh of N:
+- ``sampler``: the kinematic denoiser sampler (no physics) -> must agree to float rounding;
+- ``capture``: the full physics-guided capture (contact dynamics amplify rounding a little);
+- ``ppo``: Brax PPO on a toy task over N devices learns, checkpoints and reports N devices.
+"""
+
+import json
+import os
+import sys
+import time
+
+N = int(sys.argv[1])
+os.environ["XLA_FLAGS"] = (
+    f"--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_force_host_platform_device_count={N}"
+)
+os.environ["JAX_PLATFORMS"] = "cpu"
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mjxmocap import parallel  # noqa: E402
+from mjxmocap.capture import pipeline as P  # noqa: E402
+from mjxmocap.models import denoiser as dn  # noqa: E402
+from mjxmocap.motion.bank import MotionBank  # noqa: E402
+from mjxmocap.vision import features as feat  # noqa: E402
+from mjxmocap.vision import synthetic as syn  # noqa: E402
+
+
+def diff(a, b):
+    return float(np.max(np.abs(np.asarray(a, np.float64) - np.asarray(b, np.float64))))
+
+
+def main():
+    res = {"devices": jax.device_count()}
+    models, params = P.load_models(**P.default_model_paths())
+    clips = [m for m, _ in MotionBank.load().clips("heldout", mirror=False)][: N - 1]  # padded to N
+    T = 60
+    off, lm = feat.default_offsets(np.asarray(models.spec.shape))
+    kws, cws, cams = [], [], []
+    for i, m in enumerate(clips):
+        s = syn.synthesize(jax.random.PRNGKey(i), m.root_trans[:T], m.rot6d[:T], off, lm, models.dn_cfg.obs)
+        kw, cw = P.window_batch(np.asarray(s.kp2d), np.asarray(s.conf), models.window, 32)
+        kws.append(kw)
+        cws.append(cw)
+        cams.append(jax.tree.map(np.asarray, s.camera))
+    kp, cf = np.stack(kws), np.stack(cws)
+    cam = jax.tree.map(lambda *a: np.stack(a), *cams)
+    mesh = parallel.batch_mesh(N)
+    key = jax.random.PRNGKey(0)
+    n = parallel.padded_size(len(kp), mesh)
+    assert n == N, (n, N)
+    kpN, cfN, camN = parallel.put_batch(parallel.pad_batch((kp, cf, cam), n), mesh)
+
+    # -- kinematic sampler on the first window of every clip
+    from mjxmocap.models import vae as vaelib
+
+    _, encode, _ = vaelib.make_vae(models.vae_cfg)
+    _, apply = dn.make_denoiser(models.dn_cfg.model)
+    sampler = dn.make_sampler(apply, dn.make_schedule(5), 5, 0, int(models.dn_cfg.model.steps))
+
+    def sample(params, key, kp, cf, cam):
+        feats = jax.vmap(feat.make_features)(kp[:, 0], cf[:, 0], cam)
+        mu, sigma = encode(params["vae"], feats)
+        return sampler(params["denoiser"], key, mu, sigma, feats)[0]
+
+    one = jax.tree.map(np.asarray, jax.jit(sample)(params, key, kp, cf, cam))
+    many = parallel.to_host(parallel.shard_batched(sample, mesh, batched=(2, 3, 4))(params, key, kpN, cfN, camN))
+    res["sampler_max_abs_diff"] = diff(one, many[: len(kp)])
+
+    # -- the whole capture
+    fn = P.make_capture(models)
+    t = time.time()
+    one = jax.tree.map(np.asarray, jax.jit(fn)(params, key, kp, cf, cam))
+    res["capture_1_s"] = time.time() - t
+    capN = parallel.shard_batched(fn, mesh, batched=(2, 3, 4))
+    t = time.time()
+    outN = capN(params, key, kpN, cfN, camN)
+    res["capture_n_s"] = time.time() - t
+    res["capture_out_sharding"] = str(outN["qpos"].sharding.spec)
+    res["capture_shards"] = len(outN["qpos"].addressable_shards)
+    many = parallel.to_host(outN)
+    res["capture"] = {}
+    for k in one:
+        a, b = one[k], many[k][: len(kp)]
+        if a.dtype == bool:
+            res["capture"][k] = float(np.mean(a != b))
+        else:
+            res["capture"][k] = {"max": diff(a, b), "mean": float(np.mean(np.abs(a - b)))}
+
+    # -- Brax PPO over N devices (tiny toy task from test_physics_train)
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import tempfile
+
+    from test_physics_train import Reach, _cfg
+
+    from mjxmocap.physics import train
+
+    cfg = _cfg()
+    with tempfile.TemporaryDirectory() as d:
+        _, summary = train.train(cfg, d, env=Reach(), log=lambda *_: None)
+        res["ppo_devices"] = summary["devices"]
+        res["ppo_rewards"] = [h["eval/episode_reward"] for h in summary["history"]]
+        res["ppo_checkpoint"] = os.path.exists(os.path.join(d, "policy_latest.msgpack"))
+    return res
+
+
+if __name__ == "__main__":
+    out = main()
+    with open(sys.argv[2], "w") as f:
+        json.dump(out, f, indent=2)

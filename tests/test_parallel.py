@@ -1,0 +1,89 @@
+"""Data parallelism: the batch-axis mesh helpers, and 1 vs 4 (virtual CPU) devices end to end."""
+
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+from mjxmocap import parallel
+from mjxmocap.physics import train
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+# -- cheap: host-side helpers on this process's single device ---------------------------
+def test_pad_batch_repeats_the_last_row_and_checks_sizes():
+    tree = {"a": np.arange(6).reshape(3, 2), "b": np.ones(3, bool)}
+    out = parallel.pad_batch(tree, 5)
+    assert out["a"].shape == (5, 2) and out["b"].shape == (5,)
+    np.testing.assert_array_equal(out["a"][3:], [[4, 5], [4, 5]])
+    assert parallel.pad_batch(tree, 3)["a"] is not None
+    with pytest.raises(ValueError, match="larger than"):
+        parallel.pad_batch(tree, 2)
+
+
+def test_mesh_and_sharded_jit_on_one_device():
+    mesh = parallel.batch_mesh()
+    assert mesh.axis_names == ("batch",) and mesh.devices.size == jax.device_count()
+    assert parallel.padded_size(5, mesh) % mesh.devices.size == 0
+    with pytest.raises(ValueError, match="devices"):
+        parallel.batch_mesh(jax.device_count() + 1)
+    x = parallel.put_batch(np.arange(8.0).reshape(4, 2), mesh)
+    w = parallel.put_replicated(np.float32(3.0), mesh)
+    f = parallel.shard_batched(lambda w, x: {"y": w * x}, mesh, batched=(1,))
+    np.testing.assert_allclose(parallel.to_host(f(w, x))["y"], 3.0 * np.arange(8.0).reshape(4, 2))
+
+
+def test_initialize_distributed_is_a_no_op_for_a_single_process(monkeypatch):
+    for k in parallel._DIST_ENV:
+        monkeypatch.delenv(k, raising=False)
+    assert parallel.initialize_distributed() is False
+
+
+def test_training_device_split_errors():
+    cfg = train.default_config().copy_and_resolve_references()
+    cfg.ppo.num_envs, cfg.ppo.batch_size, cfg.ppo.num_minibatches = 8, 6, 3
+    with pytest.raises(ValueError, match="multiple of ppo.num_envs"):
+        train.check_devices(cfg)
+    cfg.ppo.num_minibatches = 4
+    assert train.check_devices(cfg) == jax.device_count()
+
+
+# -- 1 vs 4 devices in a subprocess (the device count is fixed when jax starts) ------------
+@pytest.fixture(scope="module")
+def four_devices(tmp_path_factory):
+    out = tmp_path_factory.mktemp("md") / "md.json"
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    r = subprocess.run([sys.executable, os.path.join(HERE, "multidevice_check.py"), "4", str(out)],
+                       env=env, capture_output=True, text=True, timeout=1500)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    return json.loads(out.read_text())
+
+
+@pytest.mark.slow
+def test_sharded_sampler_equals_one_device(four_devices):
+    assert four_devices["devices"] == 4
+    # the same random draws whatever the sharding: only float rounding differs
+    assert four_devices["sampler_max_abs_diff"] < 1e-4
+
+
+@pytest.mark.slow
+def test_sharded_capture_matches_one_device(four_devices):
+    r = four_devices
+    assert r["capture_shards"] == 4 and r["capture_out_sharding"] == "P('batch',)"
+    c = r["capture"]
+    # contact dynamics amplify rounding on a few frames; the motion is the same
+    assert c["joints"]["mean"] < 1e-3 and c["joints"]["max"] < 0.05
+    assert c["x_kin"]["mean"] < 1e-3
+    assert c["success"] <= 0.02 and c["contacts"] <= 0.02
+
+
+@pytest.mark.slow
+def test_brax_ppo_trains_over_four_devices(four_devices):
+    r = four_devices
+    assert r["ppo_devices"] == 4 and r["ppo_checkpoint"]
+    assert r["ppo_rewards"][0] < -9 and r["ppo_rewards"][-1] > -7, r["ppo_rewards"]
