@@ -52,6 +52,16 @@ train-diffusion: $(STAMP)
 	PYTHONUNBUFFERED=1 $(PY) -m mjxmocap.models.train_denoiser --config $(DIFFUSION_CONFIG) \
 		--vae $(VAE_OUT)/vae_latest.msgpack --out $(DIFFUSION_OUT)
 
+# Physics-in-the-loop fine-tuning of the shipped denoiser: windows tracked by the
+# shipped policy in MJX (models/tracked.py), then a short fine-tune on them.
+.PHONY: finetune-diffusion
+FINETUNE_OUT ?= runs/denoiser_ft
+finetune-diffusion: $(STAMP)
+	PYTHONUNBUFFERED=1 $(PY) -m mjxmocap.models.tracked --out runs/tracked/train_denoise.npz
+	PYTHONUNBUFFERED=1 $(PY) -m mjxmocap.models.tracked --out runs/tracked/train_denoise_mirror.npz --mirror --seed 1
+	PYTHONUNBUFFERED=1 $(PY) -m mjxmocap.models.train_denoiser --config experiments/denoiser_finetune.py \
+		--vae assets/models/vae.msgpack --out $(FINETUNE_OUT)
+
 .PHONY: demo evaluate bench-capture
 # The bundled real clip (Sports2D demo, BSD-3; assets/video/) with the shipped weights, offline.
 DEMO_OUT ?= demo_out

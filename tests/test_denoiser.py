@@ -237,3 +237,88 @@ def test_overfits_a_few_windows(setup):
     assert np.all(np.isfinite(losses))
     first, last = losses[:5].mean(), losses[-20:].mean()
     assert last < first / 10, (first, last)
+
+
+# -- physics-in-the-loop fine-tuning: tracked windows ----------------------------------------
+def _tracked_windows(setup, n=6, seed=0):
+    """A tracked-windows dict like models.tracked.build's: x_sim = x moved, a few failed frames."""
+    b = setup["batch"]
+    idx = np.arange(n) % B
+    rng = np.random.default_rng(seed)
+    x = np.asarray(b["x"])[idx]
+    success = rng.uniform(size=(n, T)) > 0.2
+    return {
+        "x": x,
+        "x_sim": (x + 0.05 * rng.normal(size=x.shape)).astype(np.float32),
+        "success": success,
+        "kp2d": np.asarray(b["kp2d"])[idx],
+        "kp2d_clean": np.asarray(b["kp2d_clean"])[idx],
+        "conf": np.asarray(b["conf"])[idx],
+        "camera": jax.tree.map(lambda a: np.asarray(a)[idx], b["camera"]),
+        "info": {"mode": "test"},
+    }
+
+
+def test_tracked_windows_file_round_trips_and_rejects_other_files(setup, tmp_path):
+    from mjxmocap.models import tracked as trk
+
+    d = _tracked_windows(setup)
+    path = str(tmp_path / "tr.npz")
+    trk.save(path, d)
+    back = trk.load(path)
+    for k in trk.KEYS:
+        np.testing.assert_array_equal(back[k], d[k])
+    np.testing.assert_array_equal(back["camera"].R, d["camera"].R)
+    assert back["info"] == {"mode": "test"}
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))
+    with pytest.raises(ValueError, match="not a tracked-windows file"):
+        trk.load(str(tmp_path / "other.npz"))
+
+
+def test_tracked_loss_conditions_on_the_simulated_motion_and_masks_failures(setup, net):
+    cfg = _tiny_cfg(tracked="x.npz", p_tracked=0.5)
+    loss = td.make_tracked_loss(cfg, setup["vcfg"], setup["off"], setup["lm"])
+    d = {k: v for k, v in _tracked_windows(setup).items() if k != "info"}
+    p = net["perturbed"]
+    l1, m = jax.jit(loss)(p, setup["vparams"], d, jax.random.PRNGKey(0))
+    assert np.isfinite(float(l1)) and "tracked_joints" in m
+    # the target is x, the input the tracked motion: a different x_sim changes the loss
+    d2 = dict(d, x_sim=d["x"] + 0.3)
+    l2, _ = jax.jit(loss)(p, setup["vparams"], d2, jax.random.PRNGKey(0))
+    assert abs(float(l2) - float(l1)) > 1e-6
+    # the condition is the simulated motion's projection gradient, zero on frames whose tracking failed
+    assert float(m["tracked_grad_abs"]) > 0
+    fail = dict(d, success=np.zeros_like(d["success"]))
+    _, mf = jax.jit(loss)(p, setup["vparams"], fail, jax.random.PRNGKey(0))
+    assert float(mf["tracked_grad_abs"]) == 0.0
+    with pytest.raises(ValueError, match="p_tracked"):
+        td.tracked_batch_size(_tiny_cfg(tracked="x.npz", p_tracked=1.0))
+
+
+def test_fine_tuning_with_tracked_windows_from_initial_weights(data, setup, tmp_path):
+    from mjxmocap.models import tracked as trk
+
+    d, shape = data
+    # a tiny VAE and a tiny denoiser checkpoint to start from
+    vpath = str(tmp_path / "vae.msgpack")
+    tv.save_checkpoint(vpath, tv.TrainState(params=setup["vparams"], opt_state=(), step=jnp.zeros((), jnp.int32)),
+                       jax.random.PRNGKey(0), {"config": {"model": setup["vcfg"].to_dict()}})  # fmt: skip
+    base = _tiny_cfg(steps=3, log_every=1, ckpt_every=3)
+    state0, _ = td.train(base, vpath, str(tmp_path / "base"), log=lambda *_: None, data=d, shape=shape)
+    init = str(tmp_path / "base" / td.CKPT_NAME)
+    trk.save(str(tmp_path / "tr.npz"), _tracked_windows(setup))
+    cfg = _tiny_cfg(steps=4, log_every=1, ckpt_every=4, tracked=str(tmp_path / "tr.npz"), p_tracked=0.5, init=init)
+    logs = []
+    state, hist = td.train(cfg, vpath, str(tmp_path / "ft"), log=logs.append, data=d, shape=shape)
+    assert any("starting from the weights" in s for s in logs) and any("tracked windows: 6" in s for s in logs)
+    assert all(np.isfinite(h["tracked_loss"]) and np.isfinite(h["loss"]) for h in hist)
+    assert int(state.step) == 4
+    # it really started from the base weights: after 4 small steps it is nearer them than a fresh init is
+    fresh = dn.make_denoiser(cfg.model)[0](jax.random.PRNGKey(0))
+    dist = lambda a, b: float(optax.tree.norm(jax.tree.map(lambda x, y: x - y, a, b)))  # noqa: E731
+    assert dist(state.params, state0.params) < dist(fresh, state0.params)
+    bad = _tiny_cfg(steps=1, init=init)
+    bad.unlock()
+    bad.model.width = 32
+    with pytest.raises(ValueError, match="model config differs"):
+        td.train(bad, vpath, str(tmp_path / "bad"), log=lambda *_: None, data=d, shape=shape)

@@ -72,6 +72,17 @@ def default_config() -> ml_collections.ConfigDict:
     c.train.grid_prob = 0.5
     c.train.p_zero_grad = 0.5
     c.train.p_frame_mask = 0.1
+    # Physics-in-the-loop fine-tuning (models/tracked.py): windows whose motion
+    # the policy tracked in MJX. When ``tracked`` names such a file, a fraction
+    # ``p_tracked`` of every batch comes from it: x_t is the TRACKED motion
+    # noised to one of the last ``tracked_levels`` grid levels (the capture's
+    # guided steps, s = 2), the condition is the gradient of the simulated
+    # landmarks with failed frames masked, the target the ground truth.
+    c.train.tracked = ""  # one or more comma-separated models.tracked files
+    c.train.p_tracked = 0.5
+    c.train.tracked_levels = 2
+    # Start from these denoiser weights (fine-tuning; fresh optimiser).
+    c.train.init = ""
     c.eval = ml_collections.ConfigDict()
     c.eval.batch = 32
     c.eval.max_windows = 256
@@ -172,11 +183,73 @@ def make_loss(cfg, vae_cfg: ml_collections.ConfigDict, offsets, landmark_offsets
     return loss
 
 
+def tracked_batch_size(cfg) -> int:
+    """Windows per batch from the tracked file (0 without one)."""
+    if not cfg.train.tracked:
+        return 0
+    p, B = float(cfg.train.p_tracked), int(cfg.train.batch)
+    if not 0.0 < p < 1.0 or B < 2:
+        raise ValueError(f"train.p_tracked must be in (0, 1) and train.batch >= 2, got {p} and {B}")
+    return min(B - 1, max(1, int(round(p * B))))
+
+
+def make_tracked_loss(cfg, vae_cfg: ml_collections.ConfigDict, offsets, landmark_offsets) -> Callable:
+    """loss(params, vae_params, tb, key) -> (total, metrics) on tracked windows (``models.tracked``).
+
+    As at the capture's guided step k (k = 1..tracked_levels): x_t =
+    sqrt(a_k) x_sim + sqrt(1 - a_k) eps, eps ~ N(mu, sigma); the condition
+    is the projection gradient of the simulated motion, zero where the
+    tracking failed; the target is the ground-truth x.
+    """
+    mc, tc = cfg.model, cfg.train
+    _, apply = dn.make_denoiser(mc)
+    _, encode, _ = vaelib.make_vae(vae_cfg)
+    offsets = np.asarray(offsets, np.float32)
+    landmark_offsets = np.asarray(landmark_offsets, np.float32)
+    K, levels = int(mc.steps), int(tc.tracked_levels)
+    if not 1 <= levels <= K:
+        raise ValueError(f"train.tracked_levels must be in [1, {K}], got {levels}")
+    lc = mc.loss
+    weights = {"rot": lc.w_rot, "trans": lc.w_trans, "joints": lc.w_joints, "reproj": lc.w_2d}
+
+    def loss(params, vae_params, tb, key):
+        feats = jax.vmap(feat.make_features)(tb["kp2d"], tb["conf"], tb["camera"])
+        mu, sigma = jax.lax.stop_gradient(encode(vae_params, feats))
+        B, T = tb["x"].shape[:2]
+        kk, kq = jax.random.split(key)
+        u = jax.random.randint(kk, (B,), 1, levels + 1) / K
+        x_t = dn.q_sample(kq, tb["x_sim"], mu, sigma, dn.cosine_alpha_bar(u))
+        g = dn.projection_gradient(tb["x_sim"], tb["kp2d"], tb["conf"], tb["camera"], offsets, landmark_offsets)
+        g = g.reshape(B, T, -1) * tb["success"][..., None]
+        x0_hat = apply(params, x_t, u * K, feats, jax.lax.stop_gradient(g), mu)
+        box = feats[..., feat.FEATURE_SLICES["bbox"]][..., 2] * tb["camera"].fx[:, None]
+        terms = vaelib.reconstruction_terms(
+            x0_hat, tb["x"], tb["kp2d_clean"], tb["conf"], tb["camera"], box, offsets, landmark_offsets, lc.min_depth,
+        )  # fmt: skip
+        terms = {k: jnp.mean(v) for k, v in terms.items()}
+        total = sum(weights[k] * terms[k] for k in weights)
+        metrics = {"tracked_loss": total, "tracked_joints": terms["joints"], "tracked_grad_abs": jnp.mean(jnp.abs(g))}
+        return total, metrics
+
+    return loss
+
+
+def take_tracked(tracked: dict, idx: jax.Array) -> dict:
+    return {k: (jax.tree.map(lambda a: a[idx], v) if k == "camera" else v[idx]) for k, v in tracked.items()}
+
+
 def make_train_step(cfg, vae_cfg, offsets, landmark_offsets) -> tuple[Callable, Callable]:
-    """(init_state(key) -> TrainState, step(state, vae_params, data, key) -> (state, metrics)), jitted."""
+    """(init_state(key) -> TrainState, step(state, vae_params, data, key, tracked=None) -> (state, metrics)), jitted.
+
+    ``tracked``: device arrays of a ``models.tracked`` file (x, x_sim, success,
+    kp2d, kp2d_clean, conf, camera); needed when ``train.tracked`` is set.
+    """
     init_dn, _ = dn.make_denoiser(cfg.model)
     loss_fn = make_loss(cfg, vae_cfg, offsets, landmark_offsets)
-    batch_fn = make_batch_fn(cfg, offsets, landmark_offsets, int(cfg.train.batch))
+    B = int(cfg.train.batch)
+    Bt = tracked_batch_size(cfg)
+    batch_fn = make_batch_fn(cfg, offsets, landmark_offsets, B - Bt)
+    tracked_fn = make_tracked_loss(cfg, vae_cfg, offsets, landmark_offsets) if Bt else None
     opt = tv.make_optimizer(cfg)
 
     @jax.jit
@@ -184,11 +257,25 @@ def make_train_step(cfg, vae_cfg, offsets, landmark_offsets) -> tuple[Callable, 
         params = init_dn(key)
         return tv.TrainState(params=params, opt_state=opt.init(params), step=jnp.zeros((), jnp.int32))
 
+    def total_loss(params, vae_params, batch, tb, key):
+        kl, kt = jax.random.split(key)
+        reg, metrics = loss_fn(params, vae_params, batch, kl)
+        if not Bt:
+            return reg, metrics
+        tr, tm = tracked_fn(params, vae_params, tb, kt)
+        # weighted by window counts: the mean loss over the whole batch
+        return ((B - Bt) * reg + Bt * tr) / B, {**metrics, **tm, "loss": ((B - Bt) * reg + Bt * tr) / B}
+
     @jax.jit
-    def step(state: tv.TrainState, vae_params, data: tv.WindowData, key: jax.Array):
-        kb, kl = jax.random.split(key)
+    def step(state: tv.TrainState, vae_params, data: tv.WindowData, key: jax.Array, tracked=None):
+        kb, kl, kt = jax.random.split(key, 3)
         batch = batch_fn(data, kb)
-        (_, metrics), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params, vae_params, batch, kl)
+        tb = None
+        if Bt:
+            if tracked is None:
+                raise ValueError("train.tracked is set: pass the tracked windows to step()")
+            tb = take_tracked(tracked, jax.random.randint(kt, (Bt,), 0, tracked["x"].shape[0]))
+        (_, metrics), grads = jax.value_and_grad(total_loss, has_aux=True)(state.params, vae_params, batch, tb, kl)
         updates, opt_state = opt.update(grads, state.opt_state, state.params)
         params = optax.apply_updates(state.params, updates)
         metrics["grad_norm"] = optax.tree.norm(grads)
@@ -228,6 +315,22 @@ def train(cfg, vae_path: str, out_dir: str, resume: bool = False, log=print, dat
     key = jax.random.PRNGKey(cfg.train.seed)
     key, kinit = jax.random.split(key)
     state = init_state(kinit)
+    if cfg.train.init:
+        init_cfg, init_params, _ = load_denoiser(cfg.train.init)
+        if init_cfg.model.to_dict() != cfg.model.to_dict():
+            raise ValueError(f"train.init {cfg.train.init}: its model config differs from this run's")
+        state = state.replace(params=init_params, opt_state=tv.make_optimizer(cfg).init(init_params))
+        log(f"starting from the weights of {cfg.train.init}")
+    tracked = None
+    if cfg.train.tracked:
+        from mjxmocap.models import tracked as trk
+
+        td_ = trk.load_many(str(cfg.train.tracked).split(","))
+        info = td_.pop("info")
+        tracked = jax.tree.map(jnp.asarray, td_)
+        log(f"tracked windows: {tracked['x'].shape[0]} from {cfg.train.tracked} ({info.get('mode', '?')} mode, "
+            f"tracking held on {100 * float(np.mean(td_['success'])):.1f}% of frames), "
+            f"{tracked_batch_size(cfg)} of every {cfg.train.batch}")  # fmt: skip
     path = os.path.join(out_dir, CKPT_NAME)
     if resume and os.path.exists(path):
         state, key = tv.load_checkpoint(path, state)
@@ -242,7 +345,7 @@ def train(cfg, vae_path: str, out_dir: str, resume: bool = False, log=print, dat
 
     while int(state.step) < total:
         key, k = jax.random.split(key)
-        state, m = step(state, vae_params, data, k)
+        state, m = step(state, vae_params, data, k, tracked)
         s = int(state.step)
         if s % cfg.train.log_every == 0 or s == total:
             m = {k_: float(v) for k_, v in m.items()}
@@ -252,7 +355,8 @@ def train(cfg, vae_path: str, out_dir: str, resume: bool = False, log=print, dat
             log(
                 f"step {s:6d} loss {m['loss']:.4f} rot {m['rot']:.4f} trans {m['trans']:.4f} "
                 f"joints {m['joints'] * 1e4:.1f}cm2 2d {m['reproj']:.4f} |g| {m['grad_abs']:.3f} "
-                f"| {m['steps_per_s']:.2f} steps/s"
+                + (f"tracked {m['tracked_loss']:.4f} " if "tracked_loss" in m else "")
+                + f"| {m['steps_per_s']:.2f} steps/s"
             )
         if s % cfg.train.ckpt_every == 0 or s == total:
             tv.save_checkpoint(path, state, key, meta())
