@@ -56,11 +56,14 @@ train-diffusion: $(STAMP)
 # shipped policy in MJX (models/tracked.py), then a short fine-tune on them.
 .PHONY: finetune-diffusion
 FINETUNE_OUT ?= runs/denoiser_ft
+# The weights to start from (default: the shipped ones). The shipped denoiser is
+# already fine-tuned; its pre-fine-tune weights are in git history (assets/models/README.md).
+FINETUNE_INIT ?= assets/models/denoiser.msgpack
 finetune-diffusion: $(STAMP)
 	PYTHONUNBUFFERED=1 $(PY) -m mjxmocap.models.tracked --out runs/tracked/train_denoise.npz
 	PYTHONUNBUFFERED=1 $(PY) -m mjxmocap.models.tracked --out runs/tracked/train_denoise_mirror.npz --mirror --seed 1
 	PYTHONUNBUFFERED=1 $(PY) -m mjxmocap.models.train_denoiser --config experiments/denoiser_finetune.py \
-		--vae assets/models/vae.msgpack --out $(FINETUNE_OUT)
+		--vae assets/models/vae.msgpack --out $(FINETUNE_OUT) --set train.init=$(FINETUNE_INIT)
 
 .PHONY: demo evaluate bench-capture
 # The bundled real clip (Sports2D demo, BSD-3; assets/video/) with the shipped weights, offline.

@@ -29,7 +29,7 @@ def get_config():
     )
     c.train.p_tracked = 0.5
     c.train.batch = 32
-    c.train.steps = 600
+    c.train.steps = 400
     c.train.lr = 1e-4
     c.train.warmup = 50
     c.train.log_every = 25

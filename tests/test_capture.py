@@ -211,3 +211,32 @@ def test_infer_cli_errors(tmp_path, capsys):
     assert infer.main(["--video", DEMO, "--calib", str(bad), "--out", str(tmp_path), "--max-frames", "1"]) in (2, 3)
     assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--physics-steps", "5"]) == 2
     assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--person-box", "1,2,3"]) == 2
+
+
+# -- the batch evaluation (motion-bank held-out clips, synthetic detections) ---------------
+def test_evaluate_cli_errors(capsys):
+    from mjxmocap import evaluate
+
+    assert evaluate.main(["--modes", "full,bogus"]) == 2
+    assert "bogus" in capsys.readouterr().err
+    assert evaluate.main(["--dataset", "h36m"]) == 2
+    assert "--h36m-3d" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_evaluate_on_two_bank_clips(tmp_path):
+    from mjxmocap import evaluate
+
+    out = tmp_path / "eval.json"
+    rc = evaluate.main(["--modes", "vae", "--max-clips", "2", "--max-frames", "60", "--batch", "2",
+                        "--out", str(out)])  # fmt: skip
+    assert rc == 0
+    doc = json.loads(out.read_text())
+    r = doc["modes"]["vae"]
+    assert doc["devices"] >= 1 and len(r["clips"]) == 2
+    for tag in ("sim", "kin"):
+        o = r["overall"][tag]
+        assert all(np.isfinite(o[k]) for k in ("mpjpe_mm", "pa_mpjpe_mm", "e_s_mm"))
+        # a VAE sample of a held-out clip from synthetic detections: within a body size of the truth
+        assert 20.0 < o["pa_mpjpe_mm"] < 250.0
+    assert 0.0 <= r["overall"]["sim"]["success_frames"] <= 1.0
