@@ -35,6 +35,17 @@ from mjxmocap.vision import features as feat  # noqa: E402
 from mjxmocap.vision import synthetic as syn  # noqa: E402
 
 
+def synthetic_windows(models, T: int, stride: int):
+    """Windows (kp2d [NW, W, L, 2], conf [NW, W, L]) and camera of T frames of a held-out clip, synthetic detections."""
+    clip = next(m for m, info in MotionBank.load().clips("heldout", mirror=False) if m.num_frames >= T)
+    off, lm = feat.default_offsets(np.asarray(models.spec.shape))
+    s = jax.jit(lambda k: syn.synthesize(k, clip.root_trans[:T], clip.rot6d[:T], off, lm, models.dn_cfg.obs))(
+        jax.random.PRNGKey(0)
+    )
+    kw, cw = P.window_batch(np.asarray(s.kp2d), np.asarray(s.conf), models.window, stride)
+    return kw, cw, jax.tree.map(np.asarray, s.camera)
+
+
 def main(argv=None) -> int:
     on_gpu = jax.default_backend() == "gpu"
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -49,19 +60,14 @@ def main(argv=None) -> int:
     cfg = P.default_config().copy_and_resolve_references()
     cfg.num_steps, cfg.physics_steps = a.steps, a.physics_steps
     T = int(round(a.clip_seconds * 30))
-    clip = next(m for m, info in MotionBank.load().clips("heldout", mirror=False) if m.num_frames >= T)
-    off, lm = feat.default_offsets(np.asarray(models.spec.shape))
-    s = jax.jit(lambda k: syn.synthesize(k, clip.root_trans[:T], clip.rot6d[:T], off, lm, models.dn_cfg.obs))(
-        jax.random.PRNGKey(0)
-    )
-    kw, cw = P.window_batch(np.asarray(s.kp2d), np.asarray(s.conf), models.window, int(cfg.stride))
+    kw, cw, camera = synthetic_windows(models, T, int(cfg.stride))
     rows = []
     write = _writer(a, argv, models, T)
     for b in [int(x) for x in a.batches.split(",")]:
         capture = jax.jit(P.make_capture(models, cfg))
         kp = jnp.asarray(np.repeat(kw[None], b, 0))
         cf = jnp.asarray(np.repeat(cw[None], b, 0))
-        cam = jax.tree.map(lambda x, b=b: jnp.repeat(jnp.asarray(x)[None], b, 0), s.camera)
+        cam = jax.tree.map(lambda x, b=b: jnp.repeat(jnp.asarray(x)[None], b, 0), camera)
         t = time.time()
         lowered = capture.lower(params, jax.random.PRNGKey(0), kp, cf, cam)
         compiled = lowered.compile()
