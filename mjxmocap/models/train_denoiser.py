@@ -141,6 +141,11 @@ def box_px(batch) -> jax.Array:
     return batch["feats"][..., feat.FEATURE_SLICES["bbox"]][..., 2] * batch["camera"].fx[:, None]
 
 
+def loss_weights(lc: ml_collections.ConfigDict) -> dict:
+    """Weights of the reconstruction terms (``model.loss``)."""
+    return {"rot": lc.w_rot, "trans": lc.w_trans, "joints": lc.w_joints, "reproj": lc.w_2d}
+
+
 def make_loss(cfg, vae_cfg: ml_collections.ConfigDict, offsets, landmark_offsets) -> Callable:
     """loss(params, vae_params, batch, key) -> (total, metrics); the VAE is frozen."""
     mc, tc = cfg.model, cfg.train
@@ -150,7 +155,7 @@ def make_loss(cfg, vae_cfg: ml_collections.ConfigDict, offsets, landmark_offsets
     landmark_offsets = np.asarray(landmark_offsets, np.float32)
     K = int(mc.steps)
     lc = mc.loss
-    weights = {"rot": lc.w_rot, "trans": lc.w_trans, "joints": lc.w_joints, "reproj": lc.w_2d}
+    weights = loss_weights(lc)
 
     def loss(params, vae_params, batch, key):
         mu, sigma = jax.lax.stop_gradient(encode(vae_params, batch["feats"]))
@@ -210,7 +215,7 @@ def make_tracked_loss(cfg, vae_cfg: ml_collections.ConfigDict, offsets, landmark
     if not 1 <= levels <= K:
         raise ValueError(f"train.tracked_levels must be in [1, {K}], got {levels}")
     lc = mc.loss
-    weights = {"rot": lc.w_rot, "trans": lc.w_trans, "joints": lc.w_joints, "reproj": lc.w_2d}
+    weights = loss_weights(lc)
 
     def loss(params, vae_params, tb, key):
         feats = jax.vmap(feat.make_features)(tb["kp2d"], tb["conf"], tb["camera"])
@@ -222,7 +227,7 @@ def make_tracked_loss(cfg, vae_cfg: ml_collections.ConfigDict, offsets, landmark
         g = dn.projection_gradient(tb["x_sim"], tb["kp2d"], tb["conf"], tb["camera"], offsets, landmark_offsets)
         g = g.reshape(B, T, -1) * tb["success"][..., None]
         x0_hat = apply(params, x_t, u * K, feats, jax.lax.stop_gradient(g), mu)
-        box = feats[..., feat.FEATURE_SLICES["bbox"]][..., 2] * tb["camera"].fx[:, None]
+        box = box_px({"feats": feats, "camera": tb["camera"]})
         terms = vaelib.reconstruction_terms(
             x0_hat, tb["x"], tb["kp2d_clean"], tb["conf"], tb["camera"], box, offsets, landmark_offsets, lc.min_depth,
         )  # fmt: skip
@@ -263,8 +268,8 @@ def make_train_step(cfg, vae_cfg, offsets, landmark_offsets) -> tuple[Callable, 
         if not Bt:
             return reg, metrics
         tr, tm = tracked_fn(params, vae_params, tb, kt)
-        # weighted by window counts: the mean loss over the whole batch
-        return ((B - Bt) * reg + Bt * tr) / B, {**metrics, **tm, "loss": ((B - Bt) * reg + Bt * tr) / B}
+        total = ((B - Bt) * reg + Bt * tr) / B  # weighted by window counts: the mean over the whole batch
+        return total, {**metrics, **tm, "loss": total}
 
     @jax.jit
     def step(state: tv.TrainState, vae_params, data: tv.WindowData, key: jax.Array, tracked=None):
