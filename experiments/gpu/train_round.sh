@@ -52,6 +52,9 @@ echo "policy rc $?"; grep -v warp $OUT/log.txt | tail -30
 if [ -n "$LIFT_PID" ]; then
   wait $LIFT_PID; echo '== lifting'; tail -15 /tmp/lift.log; (echo '== lifting'; cat /tmp/lift.log) >> $OUT/log.txt
 fi
-tar czf /tmp/jc.tgz -C /tmp jc && ls -la /tmp/jc.tgz
-[ $(stat -c %s /tmp/jc.tgz) -lt 15000000 ] && cp /tmp/jc.tgz $OUT/
+# the compile cache comes back only if small (PPO's was ~120 MB: JC=0 skips it)
+if [ "${JC:-1}" = 1 ]; then
+  tar czf /tmp/jc.tgz -C /tmp jc && ls -la /tmp/jc.tgz
+  [ $(stat -c %s /tmp/jc.tgz) -lt 15000000 ] && cp /tmp/jc.tgz $OUT/
+fi
 ls -la $OUT/* | head -20
