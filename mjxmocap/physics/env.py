@@ -169,8 +169,7 @@ class TrackingEnv(brax_base.Env):
         qpos = ref.qpos[f].at[self._hinge_q].add(
             self.cfg.init_hinge_noise * jax.random.normal(k_init, (self._hinge_q.shape[0],))
         )
-        data = mjx.make_data(self._mx).replace(qpos=qpos, qvel=ref.qvel[f])
-        data = mjx.forward(self._mx, data)
+        data = self.data_at(qpos, ref.qvel[f])
         info = {
             "frame": f.astype(jnp.int32),
             "clip": c.astype(jnp.int32),
@@ -215,6 +214,22 @@ class TrackingEnv(brax_base.Env):
         metrics = {**terms, "power": power, "mean_err": jnp.mean(dist), "max_err": jnp.max(dist)}
         metrics = {**state.metrics, **{k: jnp.where(bad, 0.0, v).astype(jnp.float32) for k, v in metrics.items()}}
         return state.replace(pipeline_state=d, obs=obs, reward=reward, done=done, metrics=metrics, info=info)
+
+    def data_at(self, qpos: jax.Array, qvel: jax.Array) -> mjx.Data:
+        """A fresh state at (qpos, qvel) with the body poses the observation reads.
+
+        Not ``mjx.forward``: the next ``mjx.step`` recomputes everything from
+        qpos / qvel, so only xpos / xmat of the tracked bodies are needed
+        before it, and the skeleton's FK gives them (equal to MuJoCo's,
+        test_humanoid / test_env). Measured on the 2-core CPU, 16 envs, the
+        training step (env step + auto-reset): compile 115 s with
+        ``mjx.forward`` -> 90 s with ``mjx.kinematics`` -> this; run 181 ->
+        133 ms (experiments/results/reset_compile_cpu.json).
+        """
+        pos, rmat = self._ref_bodies(qpos)
+        d = mjx.make_data(self._mx)
+        return d.replace(qpos=qpos, qvel=qvel, xpos=d.xpos.at[self._body].set(pos),
+                         xmat=d.xmat.at[self._body].set(rmat))  # fmt: skip
 
     # -- internals --------------------------------------------------------------
     def _noisy_qpos(self, info, frame):

@@ -26,7 +26,6 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-from mujoco import mjx
 
 from mjxmocap.body import humanoid as hu
 from mjxmocap.eval import metrics as M
@@ -73,8 +72,7 @@ def rollout_clips(env: envlib.TrackingEnv, policy, num_steps: int, noisy: bool, 
     def start(c, key):
         s = env.reset(key)
         f = ref.clip_start[c]
-        data = s.pipeline_state.replace(qpos=ref.qpos[f], qvel=ref.qvel[f])
-        data = mjx.forward(env._mx, data)
+        data = env.data_at(ref.qpos[f], ref.qvel[f])
         info = {**s.info, "frame": f.astype(jnp.int32), "clip": c.astype(jnp.int32)}
         if noisy:
             info["noise_params"] = info["noise_params"].at[0].set(1.0)
