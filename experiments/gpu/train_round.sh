@@ -43,12 +43,19 @@ LIFT_PID=$!
 fi
 # resume from the carried checkpoint, else from RESUME_FROM (e.g. the shipped
 # assets/policy/tracking_policy.msgpack: policy + normaliser, value net restarts)
+# newest first: a checkpoint a previous call left on this (still warm)
+# machine in $KEEP, then one carried in gpu_in/, then RESUME_FROM. A call that
+# follows within the machine's idle window finds $KEEP and the compile cache.
+KEEP=/tmp/mjx_round
 RES=""
 [ -n "${RESUME_FROM:-}" ] && RES="--resume $RESUME_FROM"
 [ -f $IN/policy/policy_latest.msgpack ] && RES="--resume $IN/policy/policy_latest.msgpack"
+[ -f $KEEP/policy/policy_latest.msgpack ] && RES="--resume $KEEP/policy/policy_latest.msgpack"
+echo "resume: ${RES:-none}; compile cache: $(du -sh /tmp/jc 2>/dev/null | cut -f1)"
 XLA_PYTHON_CLIENT_MEM_FRACTION=0.6 timeout $SECS python3 -m mjxmocap.physics.train \
   --config experiments/train_policy_gpu.py --out $OUT/policy $RES > $OUT/log.txt 2>&1
 echo "policy rc $?"; grep -v warp $OUT/log.txt | tail -30
+[ -f $OUT/policy/policy_latest.msgpack ] && mkdir -p $KEEP/policy && cp $OUT/policy/policy_latest.* $KEEP/policy/
 if [ -n "$LIFT_PID" ]; then
   wait $LIFT_PID; echo '== lifting'; tail -15 /tmp/lift.log; (echo '== lifting'; cat /tmp/lift.log) >> $OUT/log.txt
 fi
