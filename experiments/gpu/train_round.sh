@@ -4,6 +4,7 @@
 # resuming from what the previous round brought back (carried in gpu_in/).
 #   bash experiments/gpu/train_round.sh SECONDS   (writes everything to $OUT)
 # gpu_in/ may hold: policy/policy_latest.{msgpack,json}, vae/, denoiser/, jc.tgz
+# TRAIN_ARGS is appended to the policy trainer (e.g. "--set ppo.num_evals=200").
 # LIFT=0 skips the lifting trainers (the policy gets the whole GPU: 31 k env
 # steps/s on an H200 alone, 23 k on an H100 with them beside it).
 set -u
@@ -53,7 +54,7 @@ RES=""
 [ -f $KEEP/policy/policy_latest.msgpack ] && RES="--resume $KEEP/policy/policy_latest.msgpack"
 echo "resume: ${RES:-none}; compile cache: $(du -sh /tmp/jc 2>/dev/null | cut -f1)"
 XLA_PYTHON_CLIENT_MEM_FRACTION=0.6 timeout $SECS python3 -m mjxmocap.physics.train \
-  --config experiments/train_policy_gpu.py --out $OUT/policy $RES > $OUT/log.txt 2>&1
+  --config experiments/train_policy_gpu.py --out $OUT/policy $RES ${TRAIN_ARGS:-} > $OUT/log.txt 2>&1
 echo "policy rc $?"; grep -v warp $OUT/log.txt | tail -30
 [ -f $OUT/policy/policy_latest.msgpack ] && mkdir -p $KEEP/policy && cp $OUT/policy/policy_latest.* $KEEP/policy/
 if [ -n "$LIFT_PID" ]; then

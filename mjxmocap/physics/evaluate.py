@@ -1,7 +1,7 @@
 """Evaluate a tracking policy on every clip of the train and held-out splits.
 
     python -m mjxmocap.physics.evaluate [--policy assets/policy/tracking_policy.msgpack]
-        [--splits train,heldout] [--max-frames 0] [--out experiments/results/policy_eval.json]
+        [--splits train,heldout] [--max-frames 0] [--pd-only] [--out experiments/results/policy_eval.json]
 
 Each clip is tracked from its first frame to its last with the deterministic
 policy, once with the clean reference and once with the documented reference
@@ -137,11 +137,17 @@ def _overall(rows):
     }
 
 
-def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0, log=print) -> dict:
+def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0, log=print,
+             pd_only: bool = False) -> dict:  # fmt: skip
+    """pd_only: zero residual (PD servos on the reference alone, the policy's
+    env config): the baseline that shows what the policy adds."""
     cfg, params, obs_size, act_size, meta = load_policy(policy_path)
     policy = trainlib.make_policy_fn(cfg, params, obs_size, act_size, deterministic=True)
+    if pd_only:
+        policy = lambda obs, key: (jnp.zeros(obs.shape[:-1] + (act_size,)), {})  # noqa: E731
     spec = hu.build(cfg.env.humanoid)
-    results = {"policy": os.path.relpath(policy_path, REPO), "policy_env_steps": meta.get("total_env_steps"),
+    results = {"policy": "none: zero residual, PD on the reference" if pd_only else os.path.relpath(policy_path, REPO),
+               "policy_env_steps": None if pd_only else meta.get("total_env_steps"),
                "helper_forces": "none (the env has no residual root force)", "device": str(jax.devices()[0]),
                "host": platform.node(), "success_rule": f"mean body distance <= {SUCCESS_DISTANCE} m on every frame",
                "splits": {}}  # fmt: skip
@@ -183,10 +189,13 @@ def main(argv=None):
     ap.add_argument("--policy", default=DEFAULT_POLICY)
     ap.add_argument("--splits", default="train,heldout")
     ap.add_argument("--max-frames", type=int, default=0, help="cap each clip (0 = whole clips)")
-    ap.add_argument("--out", default=os.path.join(REPO, "experiments", "results", "policy_eval.json"))
+    ap.add_argument("--pd-only", action="store_true", help="baseline: zero residual, PD servos on the reference")
+    ap.add_argument("--out", default=None, help="default experiments/results/policy_eval[_pd_only].json")
     a = ap.parse_args(argv)
+    if a.out is None:
+        a.out = os.path.join(REPO, "experiments", "results", f"policy_eval{'_pd_only' if a.pd_only else ''}.json")
     try:
-        res = evaluate(a.policy, tuple(a.splits.split(",")), a.max_frames)
+        res = evaluate(a.policy, tuple(a.splits.split(",")), a.max_frames, pd_only=a.pd_only)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
