@@ -1,0 +1,45 @@
+"""physics.evaluate: the success rule on hand-made rollouts, and the CLI end to end."""
+
+import json
+
+import numpy as np
+
+from mjxmocap.body import humanoid as hu
+from mjxmocap.physics import evaluate as ev
+from mjxmocap.physics import reference as reflib
+
+
+def test_summarize_applies_the_half_metre_rule_and_scores_before_the_failure():
+    spec = hu.build(hu.default_config())
+    ref = reflib.build_reference(spec, [reflib.standing_clip(12), reflib.standing_clip(12)])
+    steps = 11
+    frame = np.stack([np.arange(1, 12), 12 + np.arange(1, 12)])  # frames reached after each step
+    pos = np.asarray(ref.body_pos)[frame].copy()  # perfect tracking ...
+    pos[1, :, :, 2] += 0.01  # ... clip 1 is 1 cm high, then drifts off from step 6 on
+    pos[1, 6:, :, 0] += np.linspace(0.6, 2.0, steps - 6)[:, None]
+    sole = np.zeros((2, steps, 4))
+    sole[0, :, 0] = -0.02  # clip 0: one sole 2 cm in the floor on every frame
+    rows = ev.summarize(ref, pos, sole, frame, ["a", "b"])
+    assert rows[0]["success"] and rows[0]["failed_at_frame"] is None
+    np.testing.assert_allclose(rows[0]["mean_body_error_mm"], 0.0, atol=1e-3)
+    np.testing.assert_allclose(rows[0]["penetration_mm"], 20.0, rtol=1e-4)
+    assert rows[0]["penetration_freq"] == 1.0
+    assert not rows[1]["success"] and rows[1]["failed_at_frame"] == 6
+    np.testing.assert_allclose(rows[1]["mean_body_error_mm"], 10.0, rtol=1e-3)  # the frames before it only
+    o = ev._overall(rows)
+    assert o["success_rate"] == 0.5 and o["clips"] == 2
+
+
+def test_cli_runs_pd_baseline_on_heldout_and_rejects_a_missing_policy(tmp_path, capsys):
+    out = tmp_path / "eval.json"
+    assert ev.main(["--splits", "heldout", "--max-frames", "8", "--pd-only", "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert res["policy"].startswith("none") and res["helper_forces"].startswith("none")
+    for key in ("heldout_clean", "heldout_noisy"):
+        rows = res["splits"][key]["clips"]
+        assert len(rows) >= 4 and all(r["frames"] == 8 for r in rows)
+        # 7 steps of PD on the reference stay on their feet and near it
+        assert all(np.isfinite(r["mean_body_error_mm"]) and r["mean_body_error_mm"] < 200 for r in rows)
+        assert res["splits"][key]["overall"]["success_rate"] > 0.5
+    assert ev.main(["--policy", str(tmp_path / "nope.msgpack"), "--out", str(out)]) == 2
+    assert "not found" in capsys.readouterr().err
