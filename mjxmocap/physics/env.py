@@ -221,10 +221,12 @@ class TrackingEnv(brax_base.Env):
         Not ``mjx.forward``: the next ``mjx.step`` recomputes everything from
         qpos / qvel, so only xpos / xmat of the tracked bodies are needed
         before it, and the skeleton's FK gives them (equal to MuJoCo's,
-        test_humanoid / test_env). Measured on the 2-core CPU, 16 envs, the
-        training step (env step + auto-reset): compile 115 s with
-        ``mjx.forward`` -> 90 s with ``mjx.kinematics`` -> this; run 181 ->
-        133 ms (experiments/results/reset_compile_cpu.json).
+        test_humanoid / test_physics_env). Measured on the 2-core CPU, 16
+        envs, the training step (env step + auto-reset, which builds a reset
+        state for every env on every step): compile 110 s with
+        ``mjx.forward``, 99 s with ``mjx.kinematics``, 75 s with this; run
+        174 / 139 / 128 ms (python -m experiments.bench_env_compile,
+        experiments/results/reset_compile_cpu.json).
         """
         pos, rmat = self._ref_bodies(qpos)
         d = mjx.make_data(self._mx)
