@@ -42,11 +42,11 @@ if [ "${LIFT:-1}" = 1 ]; then
 ) > /tmp/lift.log 2>&1 &
 LIFT_PID=$!
 fi
-# resume from the carried checkpoint, else from RESUME_FROM (e.g. the shipped
-# assets/policy/tracking_policy.msgpack: policy + normaliser, value net restarts)
-# newest first: a checkpoint a previous call left on this (still warm)
-# machine in $KEEP, then one carried in gpu_in/, then RESUME_FROM. A call that
-# follows within the machine's idle window finds $KEEP and the compile cache.
+# resume from, newest first: the checkpoint a previous call left on this
+# (still warm) machine in $KEEP, then one carried in gpu_in/, then RESUME_FROM
+# (e.g. the shipped assets/policy/tracking_policy.msgpack: policy + normaliser,
+# the value net restarts). A call within the machine's idle window also finds
+# the compile cache.
 KEEP=/tmp/mjx_round
 RES=""
 [ -n "${RESUME_FROM:-}" ] && RES="--resume $RESUME_FROM"
