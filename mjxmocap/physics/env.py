@@ -30,6 +30,11 @@ def default_config() -> ConfigDict:
     c = ConfigDict()
     c.humanoid = hu.default_config()
     c.control_hz = 30.0
+    # "mjx" (GPU, and what evaluation and capture use) or "mujoco_c": MuJoCo
+    # C through a host callback (cphysics.py), ~20x faster on CPUs; same
+    # model, so a policy moves between them. c_threads 0 = every core.
+    c.physics = "mjx"
+    c.c_threads = 0
     # PD target = reference hinge angle + action_scale * a, a in [-1, 1].
     c.action_scale = 0.5  # a is clipped to [-1, 1]
     c.ref_lookahead = 2  # reference frames t+1 .. t+k in the observation
@@ -116,6 +121,8 @@ class TrackingEnv(brax_base.Env):
 
     def __init__(self, reference: Reference, config: ConfigDict | None = None, spec: hu.HumanoidSpec | None = None):
         self.cfg = config or default_config()
+        if self.cfg.physics not in ("mjx", "mujoco_c"):
+            raise ValueError(f"physics must be 'mjx' or 'mujoco_c', got {self.cfg.physics!r}")
         self.spec = spec or hu.build(self.cfg.humanoid)
         self.ref = reference
         self._mx = mjx.put_model(self.spec.model)
@@ -139,6 +146,11 @@ class TrackingEnv(brax_base.Env):
         self._lo, self._hi = jnp.asarray(rng[:, 0]), jnp.asarray(rng[:, 1])
         self._offsets = jnp.asarray(sk.scaled_offsets(s.shape), jnp.float32)
         self._obs_size = int(self._observe_dummy())
+        self._c_step = None
+        if self.cfg.physics == "mujoco_c":
+            from mjxmocap.physics import cphysics
+
+            self._c_step = cphysics.make_stepper(s.model, s.xml, self._substeps, int(self.cfg.c_threads))
 
     # -- Brax Env API ---------------------------------------------------------
     @property
@@ -194,8 +206,7 @@ class TrackingEnv(brax_base.Env):
         target = jnp.clip(target_q[self._hinge_q] + self.cfg.action_scale * action, self._lo, self._hi)
         ctrl = jnp.zeros(self.spec.model.nu).at[self._act_of_hinge].set(target)
         d0 = state.pipeline_state
-        d = d0.replace(ctrl=ctrl)
-        d = jax.lax.fori_loop(0, self._substeps, lambda _, x: mjx.step(self._mx, x), d)
+        d = self._simulate(d0, ctrl)
 
         r = self.ref
         power = jnp.sum(jnp.abs(d.actuator_force * d.qvel[self._dof_of_act]))
@@ -215,6 +226,14 @@ class TrackingEnv(brax_base.Env):
         metrics = {**state.metrics, **{k: jnp.where(bad, 0.0, v).astype(jnp.float32) for k, v in metrics.items()}}
         return state.replace(pipeline_state=d, obs=obs, reward=reward, done=done, metrics=metrics, info=info)
 
+    def _simulate(self, d0, ctrl):
+        """``substeps`` physics steps at constant ctrl (MJX, or MuJoCo C via cphysics)."""
+        if self._c_step is None:
+            d = d0.replace(ctrl=ctrl)
+            return jax.lax.fori_loop(0, self._substeps, lambda _, x: mjx.step(self._mx, x), d)
+        qpos, qvel, force = self._c_step(d0.qpos, d0.qvel, ctrl)
+        return self.data_at(qpos, qvel).replace(ctrl=ctrl, actuator_force=force)
+
     def data_at(self, qpos: jax.Array, qvel: jax.Array) -> mjx.Data:
         """A fresh state at (qpos, qvel) with the body poses the observation reads.
 
@@ -229,6 +248,13 @@ class TrackingEnv(brax_base.Env):
         experiments/results/reset_compile_cpu.json).
         """
         pos, rmat = self._ref_bodies(qpos)
+        if self.cfg.physics == "mujoco_c":  # a slim state: what step and the observation read
+            from mjxmocap.physics import cphysics
+
+            nb, nu = self.spec.model.nbody, self.spec.model.nu
+            return cphysics.CState(qpos=qpos, qvel=qvel, xpos=jnp.zeros((nb, 3)).at[self._body].set(pos),
+                                   xmat=jnp.zeros((nb, 3, 3)).at[self._body].set(rmat),
+                                   actuator_force=jnp.zeros(nu), ctrl=jnp.zeros(nu))  # fmt: skip
         d = mjx.make_data(self._mx)
         return d.replace(qpos=qpos, qvel=qvel, xpos=d.xpos.at[self._body].set(pos),
                          xmat=d.xmat.at[self._body].set(rmat))  # fmt: skip

@@ -1,7 +1,8 @@
 """Evaluate a tracking policy on every clip of the train and held-out splits.
 
     python -m mjxmocap.physics.evaluate [--policy assets/policy/tracking_policy.msgpack]
-        [--splits train,heldout] [--max-frames 0] [--pd-only] [--out experiments/results/policy_eval.json]
+        [--splits train,heldout] [--max-frames 0] [--pd-only] [--physics mjx|mujoco_c]
+        [--out experiments/results/policy_eval.json]
 
 Each clip is tracked from its first frame to its last with the deterministic
 policy, once with the clean reference and once with the documented reference
@@ -138,9 +139,11 @@ def _overall(rows):
 
 
 def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0, log=print,
-             pd_only: bool = False) -> dict:  # fmt: skip
+             pd_only: bool = False, physics: str = "mjx") -> dict:  # fmt: skip
     """pd_only: zero residual (PD servos on the reference alone, the policy's
-    env config): the baseline that shows what the policy adds."""
+    env config): the baseline that shows what the policy adds. physics: the
+    engine the humanoid runs on, "mjx" (what the capture uses; the default
+    whatever the policy trained on) or "mujoco_c" (same model, MuJoCo C)."""
     cfg, params, obs_size, act_size, meta = load_policy(policy_path)
     policy = trainlib.make_policy_fn(cfg, params, obs_size, act_size, deterministic=True)
     if pd_only:
@@ -148,6 +151,7 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
     spec = hu.build(cfg.env.humanoid)
     results = {"policy": "none: zero residual, PD on the reference" if pd_only else os.path.relpath(policy_path, REPO),
                "policy_env_steps": None if pd_only else meta.get("total_env_steps"),
+               "physics": physics, "policy_trained_on": cfg.env.physics,
                "helper_forces": "none (the env has no residual root force)", "device": str(jax.devices()[0]),
                "host": platform.node(), "success_rule": f"mean body distance <= {SUCCESS_DISTANCE} m on every frame",
                "splits": {}}  # fmt: skip
@@ -165,6 +169,7 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
             ecfg = cfg.env.copy_and_resolve_references()
             ecfg.noise.enabled = noisy
             ecfg.init_hinge_noise = 0.0
+            ecfg.physics = physics
             env = envlib.TrackingEnv(ref, ecfg, spec)
             steps = int(np.max(np.asarray(ref.clip_len))) - 1
             t = time.time()
@@ -190,12 +195,14 @@ def main(argv=None):
     ap.add_argument("--splits", default="train,heldout")
     ap.add_argument("--max-frames", type=int, default=0, help="cap each clip (0 = whole clips)")
     ap.add_argument("--pd-only", action="store_true", help="baseline: zero residual, PD servos on the reference")
+    ap.add_argument("--physics", default="mjx", choices=("mjx", "mujoco_c"),
+                    help="engine: mjx (the capture's; default) or mujoco_c (same model, MuJoCo C, faster on CPUs)")
     ap.add_argument("--out", default=None, help="default experiments/results/policy_eval[_pd_only].json")
     a = ap.parse_args(argv)
     if a.out is None:
         a.out = os.path.join(REPO, "experiments", "results", f"policy_eval{'_pd_only' if a.pd_only else ''}.json")
     try:
-        res = evaluate(a.policy, tuple(a.splits.split(",")), a.max_frames, pd_only=a.pd_only)
+        res = evaluate(a.policy, tuple(a.splits.split(",")), a.max_frames, pd_only=a.pd_only, physics=a.physics)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

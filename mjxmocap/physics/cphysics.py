@@ -1,0 +1,120 @@
+"""MuJoCo C physics inside a jitted JAX program, for training on CPUs.
+
+On a CPU, MJX is about 20x slower than MuJoCo C for the generated humanoid
+(experiments/results/bench_sim_cpu.json: 585 vs 12,900 steps/s at batch 64
+on 2 cores), so a CPU-only machine would spend nearly all of a PPO run in
+MJX. ``make_stepper`` returns a pure JAX function whose physics is a
+``jax.pure_callback`` into ``mujoco.rollout`` (MuJoCo C, multi-threaded over
+the batch). Everything else of the env (observations, reward, noise, resets)
+and Brax PPO stay JAX; the callback is the only host round trip per control
+step.
+
+The same MJCF, solver and options as the MJX env, so a policy trained on one
+runs on the other: ``physics.evaluate`` and the capture always use MJX, and
+a C-trained policy is judged there.
+
+Differences from the MJX path, all small and documented:
+- each control step starts the solver cold (no qacc warm start carried);
+- MuJoCo C resets a diverged state to the model's qpos0 (with a warning)
+  instead of producing NaN; the env's 0.25 m termination then ends that
+  episode.
+"""
+
+from __future__ import annotations
+
+import os
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from flax import struct
+from mujoco import rollout as mj_rollout
+
+
+@struct.dataclass
+class CState:
+    """The part of a simulated state the tracking env reads (duck-types mjx.Data)."""
+
+    qpos: jax.Array
+    qvel: jax.Array
+    xpos: jax.Array  # [nbody, 3]; only the tracked bodies are filled (FK)
+    xmat: jax.Array  # [nbody, 3, 3]
+    actuator_force: jax.Array  # [nu]
+    ctrl: jax.Array  # [nu]
+
+
+def with_actuator_sensors(model: mujoco.MjModel, xml: str) -> mujoco.MjModel:
+    """The model compiled again from its XML with an ``actuatorfrc`` sensor per actuator.
+
+    Sensors do not change the dynamics; they make the rollout return
+    MuJoCo's own actuator_force of each step (computed, as in MJX, from the
+    state at the start of the step).
+    """
+    if model.na:
+        raise ValueError("C physics carries qpos / qvel only: actuators with activation states are not supported")
+    if model.nsensor:
+        raise ValueError("C physics expects a model without sensors (it adds its own)")
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(model.nu)]
+    if not all(names):
+        raise ValueError("C physics needs named actuators")
+    try:
+        sp = mujoco.MjSpec.from_string(xml)
+        for name in names:
+            sp.add_sensor(type=mujoco.mjtSensor.mjSENS_ACTUATORFRC, objtype=mujoco.mjtObj.mjOBJ_ACTUATOR, objname=name)
+        m = sp.compile()
+    except ValueError as e:
+        raise ValueError(f"the XML does not compile to the given model: {e}") from None
+    if (m.nq, m.nv, m.nu, m.nbody, m.ngeom) != (model.nq, model.nv, model.nu, model.nbody, model.ngeom):
+        raise ValueError("the XML does not compile to the given model")
+    return m
+
+
+def default_threads() -> int:
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+
+
+def make_stepper(model: mujoco.MjModel, xml: str, substeps: int, nthread: int = 0):
+    """``step(qpos, qvel, ctrl) -> (qpos, qvel, actuator_force)``: ``substeps`` MuJoCo C steps at constant ctrl.
+
+    ``xml`` is the model's MJCF (HumanoidSpec.xml); actuator_force is that
+    of the last substep, as MJX's after ``mjx.step``.
+
+    A pure JAX function (works under jit, vmap and lax.scan); a vmapped call
+    reaches the host once with the whole batch, which ``mujoco.rollout``
+    splits over ``nthread`` threads (0 = every core this process may use).
+    """
+    model = with_actuator_sensors(model, xml)
+    nthread = int(nthread) or default_threads()
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    nstate = mujoco.mj_stateSize(model, spec)
+    nq, nv, nu = model.nq, model.nv, model.nu
+    q0 = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_TIME)  # qpos follows time
+    v0 = q0 + nq
+    data = mujoco.MjData(model)
+    template = np.empty(nstate)
+    mujoco.mj_getState(model, data, template, spec)
+    datas = [mujoco.MjData(model) for _ in range(nthread)]
+    pool = mj_rollout.Rollout(nthread=nthread if nthread > 1 else 0)
+
+    def host_step(qpos, qvel, ctrl):
+        lead = qpos.shape[:-1]
+        q = np.asarray(qpos, np.float64).reshape(-1, nq)
+        v = np.asarray(qvel, np.float64).reshape(-1, nv)
+        u = np.asarray(ctrl, np.float64).reshape(-1, 1, nu)
+        b = q.shape[0]
+        state = np.tile(template, (b, 1))
+        state[:, q0 : q0 + nq] = q
+        state[:, v0 : v0 + nv] = v
+        out, sens = pool.rollout(model, datas, state, u, nstep=substeps)
+        last = out[:, -1]
+        return (last[:, q0 : q0 + nq].reshape(*lead, nq).astype(np.float32),
+                last[:, v0 : v0 + nv].reshape(*lead, nv).astype(np.float32),
+                sens[:, -1].reshape(*lead, nu).astype(np.float32))  # fmt: skip
+
+    def step(qpos, qvel, ctrl):
+        shapes = (jax.ShapeDtypeStruct(qpos.shape, jnp.float32), jax.ShapeDtypeStruct(qvel.shape, jnp.float32),
+                  jax.ShapeDtypeStruct(ctrl.shape, jnp.float32))  # fmt: skip
+        return jax.pure_callback(host_step, shapes, qpos, qvel, ctrl, vmap_method="broadcast_all")
+
+    return step

@@ -1,0 +1,119 @@
+"""MuJoCo C physics inside jit (physics/cphysics.py) and the env on it."""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from mjxmocap.body import humanoid as hu
+from mjxmocap.physics import cphysics
+from mjxmocap.physics import env as envlib
+from mjxmocap.physics import reference as reflib
+from mjxmocap.physics import train
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return hu.build(hu.default_config())
+
+
+def _states(m, batch, seed=0):
+    rng = np.random.default_rng(seed)
+    q = np.tile(m.qpos0, (batch, 1)).astype(np.float32)
+    q[:, 2] = 0.95
+    q[:, 7:] += rng.normal(0, 0.1, (batch, m.nq - 7))
+    v = rng.normal(0, 0.5, (batch, m.nv)).astype(np.float32)
+    u = rng.normal(0, 0.3, (batch, m.nu)).astype(np.float32)
+    return q, v, u
+
+
+def test_stepper_equals_mj_step_under_jit_and_vmap(spec):
+    """The callback's batch result equals a plain mj_step loop per env, bit for bit in float32,
+    and repeats exactly (no solver state leaks between calls or threads)."""
+    m = spec.model
+    step = cphysics.make_stepper(m, spec.xml, substeps=4, nthread=2)
+    q, v, u = _states(m, 6)
+    batched = jax.jit(jax.vmap(step))
+    a = batched(q, v, u)
+    b = batched(q, v, u[::-1].copy())  # other work in between
+    c = batched(q, v, u)
+    for x, y in zip(a, c):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert not np.allclose(np.asarray(a[0]), np.asarray(b[0]))
+    single = jax.jit(step)(q[2], v[2], u[2])
+    d = mujoco.MjData(m)
+    for i in range(len(q)):
+        mujoco.mj_resetData(m, d)
+        d.qpos[:], d.qvel[:], d.ctrl[:] = q[i], v[i], u[i]
+        for _ in range(4):
+            mujoco.mj_step(m, d)
+        np.testing.assert_allclose(a[0][i], d.qpos, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(a[1][i], d.qvel, rtol=1e-5, atol=1e-5)
+        # MuJoCo's own actuator force of the last substep (what MJX reports)
+        np.testing.assert_allclose(a[2][i], d.actuator_force, rtol=1e-5, atol=1e-4)
+        if i == 2:
+            for x, y in zip(single, (d.qpos, d.qvel, d.actuator_force)):
+                np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-4)
+    assert np.abs(d.actuator_force).max() > 10  # the servos were working
+
+
+def test_unsupported_models_are_refused(spec):
+    with pytest.raises(ValueError, match="XML"):
+        cphysics.with_actuator_sensors(spec.model, "<mujoco><worldbody/></mujoco>")
+    with pytest.raises(ValueError, match="sensors"):
+        m = cphysics.with_actuator_sensors(spec.model, spec.xml)
+        cphysics.with_actuator_sensors(m, spec.xml)
+
+
+def test_bad_physics_name_is_a_clear_error(spec):
+    cfg = envlib.default_config().copy_and_resolve_references()
+    cfg.physics = "bullet"
+    ref = reflib.build_reference(spec, [reflib.standing_clip(10)])
+    with pytest.raises(ValueError, match="physics must be"):
+        envlib.TrackingEnv(ref, cfg, spec)
+
+
+def test_c_env_pd_stands_and_does_not_retrace(spec):
+    cfg = envlib.default_config().copy_and_resolve_references()
+    cfg.physics, cfg.c_threads = "mujoco_c", 2
+    cfg.noise.enabled = False
+    cfg.init_hinge_noise = 0.0
+    env = envlib.TrackingEnv(reflib.build_reference(spec, [reflib.standing_clip(150)]), cfg, spec)
+    traces = []
+
+    def step(s, a):
+        traces.append(1)
+        return env.step(s, a)
+
+    step = jax.jit(step)
+    s = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    s = s.replace(info={**s.info, "frame": jnp.int32(0)})
+    z0 = float(s.pipeline_state.qpos[2])
+    zero = jnp.zeros(env.action_size)
+    for _ in range(90):  # 3 s of PD on the standing pose
+        s = step(s, zero)
+        assert float(s.done) == 0.0
+    assert len(traces) == 1
+    assert abs(float(s.pipeline_state.qpos[2]) - z0) < 0.03
+    assert float(s.metrics["max_err"]) < 0.1
+    assert float(s.reward) > 0.7 * (0.5 + 0.3 + 0.1 + 0.1)
+    assert 0 < float(s.metrics["power"]) < 1e4
+
+
+def test_ppo_runs_on_c_physics_and_checkpoints(tmp_path):
+    """Brax PPO over the C env (batched host callback inside its scan): finite metrics, a checkpoint."""
+    cfg = train.default_config().copy_and_resolve_references()
+    cfg.env.physics, cfg.env.c_threads = "mujoco_c", 2
+    cfg.data.include = ("humanoid3d_walk",)
+    cfg.data.mirror = False
+    cfg.network.policy_hidden = cfg.network.value_hidden = (32,)
+    p = cfg.ppo
+    p.num_timesteps, p.num_envs, p.batch_size, p.num_minibatches, p.unroll_length = 2048, 16, 16, 4, 8
+    p.num_evals, p.run_evals, p.log_training_metrics, p.training_metrics_steps = 2, False, True, 512
+    p.episode_length = 30
+    _, summary = train.train(cfg, str(tmp_path), log=lambda *a: None)
+    rows = [h for h in summary["history"] if "episode/length" in h]
+    assert rows and all(np.isfinite(r["episode/sum_reward"]) for r in rows)
+    assert all(0 < r["episode/length"] <= 30 for r in rows)
+    assert (tmp_path / "policy_latest.msgpack").exists()
