@@ -1,7 +1,12 @@
 """Reduced policy training for a 2-core CPU: a few clips, small batch.
 
-Shows learning within minutes (reward and episode length rise); the real
-run uses train_policy_gpu.py on a GPU.
+Shows learning within minutes (reward and episode length rise) on MuJoCo C
+physics (env.physics = "mujoco_c": 12x MJX's env steps/s inside PPO on the
+2-core CPU, experiments/results/bench_train_cpu.json). The full runs:
+train_policy_cpu_c.py (every clip, CPU) and train_policy_gpu.py (MJX, GPU).
+Measured (2026-12-16, 2-core CPU shared with another training run, 8 min):
+eval episode length 6.7 -> 10.2 frames (peak 11.1), eval reward 3.79 -> 5.52
+(peak 6.20) over 307 k env steps.
 """
 
 from mjxmocap.physics import train
@@ -9,6 +14,7 @@ from mjxmocap.physics import train
 
 def get_config():
     c = train.default_config().copy_and_resolve_references()
+    c.env.physics = "mujoco_c"
     # Locomotion the PD servos nearly follow already: learning shows quickly.
     c.data.include = ("humanoid3d_walk", "humanoid3d_run", "amp_humanoid_walk", "humanoid3d_long_walk1")
     c.data.mirror = False
