@@ -28,11 +28,15 @@ bank: $(STAMP)
 	$(PY) -m mjxmocap.motion.build
 
 .PHONY: train-policy bench-sim
-# Reduced CPU config by default; on the GPU: make train-policy CONFIG=experiments/train_policy_gpu.py
+# Reduced CPU config (MuJoCo C physics) by default; every clip on a CPU:
+# CONFIG=experiments/train_policy_cpu_c.py; on the GPU (MJX): CONFIG=experiments/train_policy_gpu.py
 CONFIG ?= experiments/train_policy_cpu.py
 POLICY_OUT ?= runs/policy
+# RESUME=path/to/policy.msgpack continues a checkpoint (or the shipped policy)
+RESUME ?=
 train-policy: $(STAMP)
-	PYTHONUNBUFFERED=1 $(PY) -m mjxmocap.physics.train --config $(CONFIG) --out $(POLICY_OUT)
+	PYTHONUNBUFFERED=1 $(PY) -m mjxmocap.physics.train --config $(CONFIG) --out $(POLICY_OUT) \
+		$(if $(RESUME),--resume $(RESUME))
 
 bench-sim: $(STAMP)
 	$(PY) -m experiments.bench_sim
