@@ -7,10 +7,9 @@ import numpy as np
 import pytest
 
 from mjxmocap.body import humanoid as hu
-from mjxmocap.physics import cphysics
+from mjxmocap.physics import cphysics, train
 from mjxmocap.physics import env as envlib
 from mjxmocap.physics import reference as reflib
-from mjxmocap.physics import train
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +37,7 @@ def test_stepper_equals_mj_step_under_jit_and_vmap(spec):
     a = batched(q, v, u)
     b = batched(q, v, u[::-1].copy())  # other work in between
     c = batched(q, v, u)
-    for x, y in zip(a, c):
+    for x, y in zip(a, c, strict=True):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     assert not np.allclose(np.asarray(a[0]), np.asarray(b[0]))
     single = jax.jit(step)(q[2], v[2], u[2])
@@ -53,7 +52,7 @@ def test_stepper_equals_mj_step_under_jit_and_vmap(spec):
         # MuJoCo's own actuator force of the last substep (what MJX reports)
         np.testing.assert_allclose(a[2][i], d.actuator_force, rtol=1e-5, atol=1e-4)
         if i == 2:
-            for x, y in zip(single, (d.qpos, d.qvel, d.actuator_force)):
+            for x, y in zip(single, (d.qpos, d.qvel, d.actuator_force), strict=True):
                 np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-4)
     assert np.abs(d.actuator_force).max() > 10  # the servos were working
 

@@ -1,5 +1,7 @@
 """PPO pipeline (our wrappers, networks, checkpoints) learns a task with a tiny budget."""
 
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -104,3 +106,25 @@ def test_policy_export_drops_the_value_net_and_loads_back(tmp_path):
     for a, b in zip(jax.tree.leaves(back[2]), jax.tree.leaves(tmpl[2]), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))  # value net: the template's
     assert (tmp_path / "ship.json").exists()
+
+
+def test_value_from_takes_normaliser_and_critic_from_another_checkpoint(tmp_path):
+    cfg = train.default_config().copy_and_resolve_references()
+    cfg.network.policy_hidden = cfg.network.value_hidden = (8,)
+    tmpl = train.params_template(cfg, 5, 3)
+    a = jax.tree.map(lambda x: x + 1.0, tmpl)
+    b = jax.tree.map(lambda x: x - 2.0, tmpl)
+    pa, pb = str(tmp_path / "a.msgpack"), str(tmp_path / "b.msgpack")
+    train.save_params(pa, a, {"total_env_steps": 3})
+    train.save_params(pb, b, {"total_env_steps": 5})
+    train.export_policy(pa, str(tmp_path / "ship.msgpack"))
+    got = train.restore_params(cfg, 5, 3, str(tmp_path / "ship.msgpack"), value_from=pb)
+    for part, want in ((0, b), (2, b)):
+        for x, y in zip(jax.tree.leaves(got[part]), jax.tree.leaves(want[part]), strict=True):
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    for x, y in zip(jax.tree.leaves(got[1]), jax.tree.leaves(a[1]), strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=2e-3, atol=2e-3)  # float16 export
+    with pytest.raises(ValueError, match="no value network"):
+        train.restore_params(cfg, 5, 3, pa, value_from=str(tmp_path / "ship.msgpack"))
+    config = str(Path(__file__).parent.parent / "experiments" / "train_policy_cpu.py")
+    assert train.main(["--config", config, "--resume", pa, "--value-from", str(tmp_path / "ship.msgpack")]) == 2

@@ -1,13 +1,21 @@
 """Train the tracking policy with Brax PPO over the MJX tracking env.
 
     python -m mjxmocap.physics.train --config experiments/train_policy_cpu.py \
-        --out runs/policy [--resume runs/policy/policy_latest.msgpack] [--set ppo.num_timesteps=1e6]
+        --out runs/policy [--resume runs/policy/policy_latest.msgpack] [--value-from CKPT]
+        [--set ppo.num_timesteps=1e6]
 
 Checkpoints (params as flax msgpack, no pickle, plus a JSON with the config
 and cumulative steps) are written after every evaluation, so a run cut short
 resumes from its last one. Brax restores normaliser, policy and value
 parameters; the optimiser state restarts (Brax's restore API has no slot for
 it), which costs a few updates after a resume.
+
+Resuming from a policy-only export (the shipped file) restarts the value
+network, and PPO's first updates then follow a random critic's advantages.
+Measured on MuJoCo C physics (README, "Training on a CPU"): 2.45 M steps
+that way left the policy worse than it started. ``--value-from CKPT`` takes
+the normaliser and the value network from another checkpoint (e.g. that
+run's) and only the policy from ``--resume``.
 """
 
 from __future__ import annotations
@@ -278,7 +286,26 @@ def check_devices(cfg: ConfigDict) -> int:
     return n
 
 
-def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, clips=None, env=None):
+def has_value_network(path: str) -> bool:
+    with open(path, "rb") as f:
+        return "2" in serialization.msgpack_restore(f.read())
+
+
+def restore_params(cfg: ConfigDict, obs_size: int, action_size: int, resume: str, value_from: str | None = None):
+    """(normaliser, policy, value) to continue from: all from ``resume``, or the
+    policy from ``resume`` and normaliser + value network from ``value_from``."""
+    tmpl = params_template(cfg, obs_size, action_size)
+    params = load_params(resume, tmpl)
+    if value_from:
+        if not has_value_network(value_from):
+            raise ValueError(f"--value-from {value_from!r} holds no value network (a policy-only export)")
+        other = load_params(value_from, tmpl)
+        params = (other[0], params[1], other[2])
+    return params
+
+
+def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, clips=None, env=None,
+          value_from: str | None = None):  # fmt: skip
     """Run PPO; returns (params, summary dict). Checkpoints go to out_dir.
 
     ``clips`` (list of (root_trans, rotmats)) replaces the bank; ``env`` (any
@@ -300,10 +327,11 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
     obs_size, act_size = env.observation_size, env.action_size
     prior_steps, restore = 0, None
     if resume:
-        restore = load_params(resume, params_template(cfg, obs_size, act_size))
+        restore = restore_params(cfg, obs_size, act_size, resume, value_from)
         with open(os.path.splitext(resume)[0] + ".json") as f:
             prior_steps = int(json.load(f).get("total_env_steps", 0))
-        log(f"resuming from {resume} ({prior_steps} env steps so far)")
+        log(f"resuming from {resume} ({prior_steps} env steps so far)"
+            + (f"; normaliser and value network from {value_from}" if value_from else ""))
     log(f"obs {obs_size}, act {act_size}; {num_devices} x {jax.devices()[0].device_kind}")
     t0 = time.time()
     history = []
@@ -360,6 +388,7 @@ def main(argv=None):
     ap.add_argument("--config", default=os.path.join("experiments", "train_policy_cpu.py"))
     ap.add_argument("--out", default=os.path.join("runs", "policy"))
     ap.add_argument("--resume", default=None, help="a policy_latest.msgpack to continue from")
+    ap.add_argument("--value-from", default=None, help="take normaliser + value network from this checkpoint")
     ap.add_argument("--set", nargs="*", default=[], help="config overrides key.sub=value")
     a = ap.parse_args(argv)
     from mjxmocap import parallel
@@ -370,10 +399,14 @@ def main(argv=None):
         check_devices(cfg)
         if a.resume and not os.path.exists(a.resume):
             raise ValueError(f"--resume {a.resume!r} does not exist")
+        if a.value_from and (not a.resume or not os.path.exists(a.value_from)):
+            raise ValueError("--value-from needs --resume and an existing checkpoint")
+        if a.value_from and not has_value_network(a.value_from):
+            raise ValueError(f"--value-from {a.value_from!r} holds no value network (a policy-only export)")
     except (ValueError, KeyError, AttributeError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    train(cfg, a.out, a.resume)
+    train(cfg, a.out, a.resume, value_from=a.value_from)
     return 0
 
 
