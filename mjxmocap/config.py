@@ -36,6 +36,9 @@ def apply_overrides(cfg: ml_collections.ConfigDict, overrides: list[str]) -> ml_
             node[leaf] = val.lower() in ("1", "true", "yes")
         elif isinstance(old, int | float):
             node[leaf] = type(old)(float(val))
+        elif isinstance(old, tuple):  # "512,512,256"; elements keep the type of the old ones
+            kind = type(old[0]) if old else str
+            node[leaf] = tuple(kind(float(v)) if kind in (int, float) else kind(v) for v in val.split(",") if v)
         else:
             node[leaf] = val
     return cfg

@@ -83,6 +83,8 @@ def test_training_episode_metrics_reach_progress_without_evals(tmp_path):
 def test_overrides_and_config_errors(tmp_path):
     cfg = train.apply_overrides(train.default_config(), ["ppo.num_envs=8", "data.mirror=false"])
     assert cfg.ppo.num_envs == 8 and cfg.data.mirror is False
+    cfg = train.apply_overrides(train.default_config(), ["network.value_hidden=1024,512", "data.include=a,b"])
+    assert cfg.network.value_hidden == (1024, 512) and cfg.data.include == ("a", "b")
     with pytest.raises(ValueError, match="key.sub=value"):
         train.apply_overrides(train.default_config(), ["ppo.num_envs"])
     assert train.main(["--config", str(tmp_path / "missing.py")]) == 2
