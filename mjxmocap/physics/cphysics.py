@@ -14,7 +14,8 @@ runs on the other: ``physics.evaluate`` and the capture always use MJX, and
 a C-trained policy is judged there.
 
 Differences from the MJX path, all small and documented:
-- each control step starts the solver cold (no qacc warm start carried);
+- each control step starts the solver cold (no qacc warm start carried) and
+  at simulation time 0 (the humanoid has nothing time-dependent);
 - MuJoCo C resets a diverged state to the model's qpos0 (with a warning)
   instead of producing NaN; the env's 0.25 m termination then ends that
   episode.
