@@ -31,7 +31,8 @@ def default_config() -> ConfigDict:
     c.humanoid = hu.default_config()
     c.control_hz = 30.0
     # "mjx" (GPU, and what evaluation and capture use) or "mujoco_c": MuJoCo
-    # C through a host callback (cphysics.py), ~20x faster on CPUs; same
+    # C through a host callback (cphysics.py): 12x MJX inside PPO on the 2-core
+    # CPU (bench_train_cpu.json); same
     # model, so a policy moves between them. c_threads 0 = every core.
     c.physics = "mjx"
     c.c_threads = 0
