@@ -47,6 +47,28 @@ def test_reward_falls_with_error_and_power():
     np.testing.assert_allclose(best - r_pow, w.w_power * 1000.0, rtol=1e-5)
 
 
+def test_foot_penalty_charges_sliding_planted_feet_and_sinking_only():
+    w = envlib.default_config().reward
+    feet = jnp.asarray([[0.0, 0.1, 0.08], [0.0, -0.1, 0.08], [0.15, 0.1, 0.02], [0.15, -0.1, 0.02]])
+    on_floor = jnp.zeros(4)
+    pen, terms = envlib.foot_penalty(w, feet, feet, feet, feet, on_floor)
+    assert float(pen) == 0.0 and float(terms["slide"]) == 0.0  # a perfect, planted track is free
+    slid = feet.at[:2, 0].add(0.012)  # the left foot's two bodies skate 12 mm
+    pen, terms = envlib.foot_penalty(w, feet, slid, feet, feet, on_floor)
+    np.testing.assert_allclose(terms["slide"], 0.024, rtol=1e-5)
+    np.testing.assert_allclose(pen, w.w_slide * 0.024, rtol=1e-5)
+    # The same travel where the reference foot moves too (a step) is tracking, not sliding.
+    ref_moved = feet.at[:2, 0].add(0.05)
+    pen, _ = envlib.foot_penalty(w, feet, slid, feet, ref_moved, on_floor)
+    assert float(pen) == 0.0
+    # Sinking: nothing within the soft-contact margin, linear beyond it, the deepest sole counts.
+    pen, _ = envlib.foot_penalty(w, feet, feet, feet, feet, on_floor.at[1].set(-0.5 * w.sink_margin_m))
+    assert float(pen) == 0.0
+    pen, terms = envlib.foot_penalty(w, feet, feet, feet, feet, jnp.asarray([-0.004, -0.012, 0.0, 0.01]))
+    np.testing.assert_allclose(terms["sink"], 0.012 - w.sink_margin_m, rtol=1e-5)
+    np.testing.assert_allclose(pen, w.w_sink * (0.012 - w.sink_margin_m), rtol=1e-5)
+
+
 def test_noise_is_deterministic_and_scaled():
     cfg = noise_lib.default_noise_config().copy_and_resolve_references()
     cfg.clean_prob = 0.0
@@ -106,6 +128,8 @@ def test_env_jit_shapes_no_nan_no_retrace_and_pd_stands(standing_env):
     assert abs(float(s.pipeline_state.qpos[2]) - z0) < 0.03
     assert float(s.metrics["max_err"]) < 0.1
     assert float(s.reward) > 0.7 * (0.5 + 0.3 + 0.1 + 0.1)
+    # PD stance: feet stay put and rest in the floor's soft contact, not in it.
+    assert float(s.metrics["slide"]) < 1e-3 and float(s.metrics["sink"]) == 0.0
 
 
 def test_reset_state_equals_mujoco_forward(standing_env):

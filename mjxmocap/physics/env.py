@@ -53,6 +53,18 @@ def default_config() -> ConfigDict:
     # Power penalty (ProtoMotions' 1e-5 / W): discourages shaking without
     # forbidding the bursts a jump needs.
     c.reward.w_power = 1e-5
+    # Foot penalties, so that "follows the reference" does not mean "skates
+    # and stomps": the quantities physics.evaluate reports, per control step.
+    # slide: xy travel (m) of each foot body (ankles, toes) over the step while
+    # the clean reference's foot stays within slide_still_m (planted, the
+    # metric's 1 cm rule), summed over the four bodies; 12 mm on one foot's
+    # two bodies costs 3 * 0.024 = 0.07 of a ~0.8 step reward. sink: depth (m)
+    # of the deepest sole box below the floor beyond sink_margin_m (a PD
+    # stance rests 0.6-1.0 mm deep in MuJoCo's soft contact, measured): 1 cm
+    # deeper costs 0.1. Both are 0 on a perfect track of a reference whose
+    # feet rest on the floor, so the maximum reward is unchanged.
+    c.reward.w_slide, c.reward.slide_still_m = 3.0, 0.01
+    c.reward.w_sink, c.reward.sink_margin_m = 10.0, 0.002
     c.noise = noise_lib.default_noise_config()
     return c.lock()
 
@@ -94,6 +106,19 @@ def tracking_reward(w: ConfigDict, fps: float, pos0, rot0, pos1, rot1, ref_pos, 
         "r_angvel": w.w_angvel * jnp.exp(-w.k_angvel * err_angvel),
     }
     return sum(terms.values()) - w.w_power * power, terms, dist
+
+
+def foot_penalty(w: ConfigDict, foot0, foot1, ref_foot0, ref_foot1, sole):
+    """Foot sliding and sinking penalties of one control step (see default_config).
+
+    foot0 / foot1: simulated foot bodies [4, 3] before / after the step;
+    ref_foot0 / ref_foot1: the clean reference's; sole: lowest z of each sole
+    box after the step [4] (``sole_lowest``). Returns (penalty >= 0, terms).
+    """
+    planted = jnp.linalg.norm(ref_foot1 - ref_foot0, axis=-1) < w.slide_still_m
+    slide = jnp.sum(jnp.where(planted, jnp.linalg.norm(foot1[:, :2] - foot0[:, :2], axis=-1), 0.0))
+    sink = jnp.maximum(-jnp.min(sole) - w.sink_margin_m, 0.0)
+    return w.w_slide * slide + w.w_sink * sink, {"slide": slide, "sink": sink}
 
 
 def sole_lowest(spec, xpos: jax.Array, xmat: jax.Array) -> jax.Array:
@@ -193,7 +218,7 @@ class TrackingEnv(brax_base.Env):
         obs = self._observe(data, info)
         zero = jnp.zeros((), jnp.float32)
         metrics = {"r_pos": zero, "r_rot": zero, "r_vel": zero, "r_angvel": zero, "power": zero,
-                   "mean_err": zero, "max_err": zero}  # fmt: skip
+                   "slide": zero, "sink": zero, "mean_err": zero, "max_err": zero}  # fmt: skip
         return brax_base.State(data, obs, zero, zero, metrics, info)
 
     def step(self, state: brax_base.State, action: jax.Array) -> brax_base.State:
@@ -215,6 +240,12 @@ class TrackingEnv(brax_base.Env):
             self.cfg.reward, self.cfg.control_hz, d0.xpos[self._body], d0.xmat[self._body], d.xpos[self._body],
             d.xmat[self._body], r.body_pos[f_next], r.body_rot[f_next], r.body_vel[f], r.body_angvel[f], power,
         )  # fmt: skip
+        feet = self._body[sk.FOOT_JOINTS]
+        pen, foot_terms = foot_penalty(
+            self.cfg.reward, d0.xpos[feet], d.xpos[feet], r.body_pos[f][sk.FOOT_JOINTS],
+            r.body_pos[f_next][sk.FOOT_JOINTS], sole_lowest(self.spec, d.xpos, d.xmat),
+        )  # fmt: skip
+        reward = reward - pen
         bad = jnp.logical_not(jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)))
         fell = jnp.max(dist) > self.cfg.termination_distance
         done = (bad | fell | (f_next >= end)).astype(jnp.float32)
@@ -223,7 +254,7 @@ class TrackingEnv(brax_base.Env):
         reward = jnp.where(bad, 0.0, reward).astype(jnp.float32)
         info = {**info, "frame": f_next.astype(jnp.int32)}
         obs = self._observe(d, info)
-        metrics = {**terms, "power": power, "mean_err": jnp.mean(dist), "max_err": jnp.max(dist)}
+        metrics = {**terms, **foot_terms, "power": power, "mean_err": jnp.mean(dist), "max_err": jnp.max(dist)}
         metrics = {**state.metrics, **{k: jnp.where(bad, 0.0, v).astype(jnp.float32) for k, v in metrics.items()}}
         return state.replace(pipeline_state=d, obs=obs, reward=reward, done=done, metrics=metrics, info=info)
 
