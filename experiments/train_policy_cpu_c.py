@@ -1,9 +1,9 @@
 """Full policy training on a CPU-only machine: MuJoCo C physics (env.physics = "mujoco_c").
 
 The GPU config's data (all train clips + mirrors), policy network and reward,
-at a batch a few CPU cores can step: MuJoCo C through a host callback runs
-the physics ~29x faster than MJX on the 2-core CPU (3,500 vs 120 control
-steps/s, python -m experiments.bench_train_c). The policy is the shipped
+at a batch a few CPU cores can step: MuJoCo C through a host callback makes
+PPO 11.9x faster than MJX on the 2-core CPU (1,548 vs 130 env steps/s at
+256 envs, python -m experiments.bench_train, bench_train_cpu.json). The policy is the shipped
 one's shape, so a run can resume from assets/policy/tracking_policy.msgpack
 and its result is judged, like every policy, on MJX by physics.evaluate.
 """

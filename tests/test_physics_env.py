@@ -69,6 +69,38 @@ def test_foot_penalty_charges_sliding_planted_feet_and_sinking_only():
     np.testing.assert_allclose(pen, w.w_sink * (0.012 - w.sink_margin_m), rtol=1e-5)
 
 
+def _wobbly_clip(n=12, seed=0):
+    """A standing clip with random joint rotations, first half 3 cm under the floor, second 15 cm over."""
+    from mjxmocap.body import rotations as rot
+
+    root, rm = reflib.standing_clip(n)
+    aa = np.random.default_rng(seed).normal(scale=0.1, size=(n, 24, 3)).astype(np.float32)
+    rm = np.asarray(rot.axis_angle_to_matrix(jnp.asarray(aa)))
+    root = root.copy()
+    root[: n // 2, 2] -= 0.03
+    root[n // 2 :, 2] += 0.15
+    return root.astype(np.float32), rm
+
+
+def test_ground_feet_lifts_sunk_frames_only_and_the_jitted_reference_agrees():
+    spec = hu.build(hu.default_config())
+    root, rm = _wobbly_clip()
+    raw = reflib.build_reference(spec, [(root, rm)])
+    low_raw = reflib.lowest_sole(spec, raw.body_pos, raw.body_rot)
+    assert np.all(low_raw[:6] < -0.01) and np.all(low_raw[6:] > 0.01)  # the clip is as built
+    got = reflib.build_reference(spec, [(root, rm)], ground_feet=True)
+    low = reflib.lowest_sole(spec, got.body_pos, got.body_rot)
+    np.testing.assert_allclose(low[:6], 0.0, atol=1e-5)  # sunk frames now touch the floor
+    np.testing.assert_allclose(low[6:], low_raw[6:], atol=1e-6)  # airborne frames untouched
+    np.testing.assert_allclose(np.asarray(got.qpos[:, 2] - raw.qpos[:, 2]), np.maximum(-low_raw, 0), atol=1e-5)
+    np.testing.assert_allclose(got.body_rot, raw.body_rot)
+    # The jittable builder the capture uses gives the same reference, grounded or not.
+    for g, want in ((False, raw), (True, got)):
+        jit_ref = jax.jit(lambda r, t, g=g: reflib.reference_from_motion(spec, r, t, ground_feet=g))(rm, root)
+        for k in ("qpos", "qvel", "body_pos", "body_rot", "body_vel", "body_angvel"):
+            np.testing.assert_allclose(getattr(jit_ref, k), getattr(want, k), atol=2e-4, err_msg=k)
+
+
 def test_noise_is_deterministic_and_scaled():
     cfg = noise_lib.default_noise_config().copy_and_resolve_references()
     cfg.clean_prob = 0.0

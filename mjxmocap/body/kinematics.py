@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 from flax import struct
 
@@ -100,3 +101,24 @@ def mirror_motion(motion: Motion) -> Motion:
     rm = rm * m[:, None] * m[None, :]
     rm = rm[..., jnp.asarray(sk.MIRROR_PERM), :, :]
     return motion.replace(root_trans=motion.root_trans * m, rot6d=rot.matrix_to_rot6d(rm))
+
+
+def sole_lowest(spec, xpos: jax.Array, xmat: jax.Array) -> jax.Array:
+    """Lowest z of each foot box [..., 4] (l_ankle, r_ankle, l_foot, r_foot) from BODY poses.
+
+    Body poses (not MuJoCo's geom poses) so that a state put on the
+    reference by FK, whose geom poses are stale until the next step, is
+    measured right. xpos [..., nbody, 3], xmat [..., nbody, 3, 3].
+    """
+    m = spec.model
+    ids = np.asarray(spec.foot_geom_ids)
+    bid = m.geom_bodyid[ids]
+    local_r = np.zeros((len(ids), 9))
+    for i, g in enumerate(ids):
+        mujoco.mju_quat2Mat(local_r[i], m.geom_quat[g])
+    local_r = jnp.asarray(local_r.reshape(-1, 3, 3), jnp.float32)
+    half = jnp.asarray(m.geom_size[ids], jnp.float32)  # [4, 3]
+    R = xmat[..., bid, :, :]
+    centre = xpos[..., bid, :] + jnp.einsum("...gij,gj->...gi", R, jnp.asarray(m.geom_pos[ids], jnp.float32))
+    gz = jnp.einsum("...gj,gjk->...gk", R[..., 2, :], local_r)  # world z row of each box's axes
+    return centre[..., 2] - jnp.sum(jnp.abs(gz) * half, -1)

@@ -79,7 +79,7 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
     mx = base_env._mx
     body_ids = np.asarray(spec.body_ids)
     zero = jnp.zeros((), jnp.float32)
-    metric_keys = ("r_pos", "r_rot", "r_vel", "r_angvel", "power", "mean_err", "max_err")
+    metric_keys = ("r_pos", "r_rot", "r_vel", "r_angvel", "power", "slide", "sink", "mean_err", "max_err")
     k0 = jax.random.PRNGKey(0)
 
     def on_reference(d, ref, f):

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 from brax.envs import base as brax_base
 from ml_collections import ConfigDict
@@ -24,6 +23,8 @@ from mjxmocap.body import rotations as rot
 from mjxmocap.body import skeleton as sk
 from mjxmocap.physics import noise as noise_lib
 from mjxmocap.physics.reference import Reference
+
+sole_lowest = kin.sole_lowest  # re-exported: the env, evaluation and capture read soles
 
 
 def default_config() -> ConfigDict:
@@ -119,27 +120,6 @@ def foot_penalty(w: ConfigDict, foot0, foot1, ref_foot0, ref_foot1, sole):
     slide = jnp.sum(jnp.where(planted, jnp.linalg.norm(foot1[:, :2] - foot0[:, :2], axis=-1), 0.0))
     sink = jnp.maximum(-jnp.min(sole) - w.sink_margin_m, 0.0)
     return w.w_slide * slide + w.w_sink * sink, {"slide": slide, "sink": sink}
-
-
-def sole_lowest(spec, xpos: jax.Array, xmat: jax.Array) -> jax.Array:
-    """Lowest z of each foot box [..., 4] (l_ankle, r_ankle, l_foot, r_foot) from BODY poses.
-
-    Body poses (not MuJoCo's geom poses) so that a state put on the
-    reference by FK, whose geom poses are stale until the next step, is
-    measured right. xpos [..., nbody, 3], xmat [..., nbody, 3, 3].
-    """
-    m = spec.model
-    ids = np.asarray(spec.foot_geom_ids)
-    bid = m.geom_bodyid[ids]
-    local_r = np.zeros((len(ids), 9))
-    for i, g in enumerate(ids):
-        mujoco.mju_quat2Mat(local_r[i], m.geom_quat[g])
-    local_r = jnp.asarray(local_r.reshape(-1, 3, 3), jnp.float32)
-    half = jnp.asarray(m.geom_size[ids], jnp.float32)  # [4, 3]
-    R = xmat[..., bid, :, :]
-    centre = xpos[..., bid, :] + jnp.einsum("...gij,gj->...gi", R, jnp.asarray(m.geom_pos[ids], jnp.float32))
-    gz = jnp.einsum("...gj,gjk->...gk", R[..., 2, :], local_r)  # world z row of each box's axes
-    return centre[..., 2] - jnp.sum(jnp.abs(gz) * half, -1)
 
 
 class TrackingEnv(brax_base.Env):

@@ -139,19 +139,24 @@ def _overall(rows):
 
 
 def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0, log=print,
-             pd_only: bool = False, physics: str = "mjx") -> dict:  # fmt: skip
+             pd_only: bool = False, physics: str = "mjx", ground_feet: bool | None = None) -> dict:  # fmt: skip
     """pd_only: zero residual (PD servos on the reference alone, the policy's
     env config): the baseline that shows what the policy adds. physics: the
     engine the humanoid runs on, "mjx" (what the capture uses; the default
-    whatever the policy trained on) or "mujoco_c" (same model, MuJoCo C)."""
+    whatever the policy trained on) or "mujoco_c" (same model, MuJoCo C).
+    ground_feet: lift reference frames whose soles dip under the floor
+    (reference.build_reference); None = as the policy's config says."""
     cfg, params, obs_size, act_size, meta = load_policy(policy_path)
     policy = trainlib.make_policy_fn(cfg, params, obs_size, act_size, deterministic=True)
     if pd_only:
         policy = lambda obs, key: (jnp.zeros(obs.shape[:-1] + (act_size,)), {})  # noqa: E731
     spec = hu.build(cfg.env.humanoid)
+    if ground_feet is not None:
+        cfg.data.ground_feet = bool(ground_feet)
     results = {"policy": "none: zero residual, PD on the reference" if pd_only else os.path.relpath(policy_path, REPO),
                "policy_env_steps": None if pd_only else meta.get("total_env_steps"),
                "physics": physics, "policy_trained_on": cfg.env.physics,
+               "reference_ground_feet": bool(cfg.data.ground_feet),
                "helper_forces": "none (the env has no residual root force)", "device": str(jax.devices()[0]),
                "host": platform.node(), "success_rule": f"mean body distance <= {SUCCESS_DISTANCE} m on every frame",
                "splits": {}}  # fmt: skip
@@ -163,7 +168,7 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
         clips, infos = trainlib.load_clips(dcfg)
         if max_frames:
             clips = [(r[:max_frames], m[:max_frames]) for r, m in clips]
-        ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz)
+        ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz, ground_feet=dcfg.data.ground_feet)
         names = [i["name"] for i in infos]
         for noisy in (False, True):
             ecfg = cfg.env.copy_and_resolve_references()
@@ -197,12 +202,15 @@ def main(argv=None):
     ap.add_argument("--pd-only", action="store_true", help="baseline: zero residual, PD servos on the reference")
     ap.add_argument("--physics", default="mjx", choices=("mjx", "mujoco_c"),
                     help="engine: mjx (the capture's; default) or mujoco_c (same model, MuJoCo C, faster on CPUs)")
+    ap.add_argument("--ground-feet", default=None, action=argparse.BooleanOptionalAction,
+                    help="lift reference frames whose soles dip under the floor (default: the policy's config)")
     ap.add_argument("--out", default=None, help="default experiments/results/policy_eval[_pd_only].json")
     a = ap.parse_args(argv)
     if a.out is None:
         a.out = os.path.join(REPO, "experiments", "results", f"policy_eval{'_pd_only' if a.pd_only else ''}.json")
     try:
-        res = evaluate(a.policy, tuple(a.splits.split(",")), a.max_frames, pd_only=a.pd_only, physics=a.physics)
+        res = evaluate(a.policy, tuple(a.splits.split(",")), a.max_frames, pd_only=a.pd_only, physics=a.physics,
+                       ground_feet=a.ground_feet)  # fmt: skip
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

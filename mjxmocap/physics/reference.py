@@ -54,12 +54,19 @@ _FK = jax.jit(kin.forward_kinematics)
 MAX_HINGE_SPEED = 20.0
 
 
-def build_reference(spec: hu.HumanoidSpec, clips, fps: float = 30.0) -> Reference:
+def build_reference(spec: hu.HumanoidSpec, clips, fps: float = 30.0, ground_feet: bool = False) -> Reference:
     """clips: iterable of (root_trans [T, 3], rotmats [T, 24, 3, 3]) at ``fps``.
 
     Per-frame quantities are computed on all clips at once (one compile),
     finite differences within each clip (the last frame repeats the one
     before it).
+
+    ground_feet: lift every frame whose lowest sole box is under the floor
+    (z = 0) until it touches it (root height + depth; frames in the air are
+    left alone). The motion bank places the floor by joint heights, and the
+    humanoid's rigid sole boxes then dip into it: in the shipped bank the
+    lowest sole is 13 mm under the floor at the median frame and 50 mm at
+    the 5th percentile, which no simulated foot can follow.
     """
     clips = [(np.asarray(r, np.float32), np.asarray(m, np.float32)) for r, m in clips]
     if not clips:
@@ -71,7 +78,12 @@ def build_reference(spec: hu.HumanoidSpec, clips, fps: float = 30.0) -> Referenc
     root = np.concatenate([r for r, _ in clips])
     rm = np.concatenate([m for _, m in clips])
     offsets = jnp.asarray(sk.scaled_offsets(spec.shape), jnp.float32)
-    pos, grot = (np.asarray(a) for a in _FK(jnp.asarray(rm), jnp.asarray(root), offsets))
+    pos, grot = (np.array(a) for a in _FK(jnp.asarray(rm), jnp.asarray(root), offsets))
+    if ground_feet:
+        lift = np.maximum(-lowest_sole(spec, pos, grot), 0.0).astype(np.float32)
+        root = root.copy()
+        root[:, 2] += lift
+        pos[..., 2] += lift[:, None]
     qpos = np.array(hu.qpos_from_pose(spec, jnp.asarray(rm), jnp.asarray(root)))
     h = spec.hinge_qpos_adr.reshape(-1)
     hd = spec.hinge_dof_adr.reshape(-1)
@@ -100,14 +112,28 @@ def build_reference(spec: hu.HumanoidSpec, clips, fps: float = 30.0) -> Referenc
     )  # fmt: skip
 
 
+def _lowest_sole_jnp(spec: hu.HumanoidSpec, body_pos, body_rot) -> jax.Array:
+    nb, ids = spec.model.nbody, np.asarray(spec.body_ids)
+    t = body_pos.shape[0]
+    xpos = jnp.zeros((t, nb, 3)).at[:, ids].set(jnp.asarray(body_pos, jnp.float32))
+    xmat = jnp.zeros((t, nb, 3, 3)).at[:, ids].set(jnp.asarray(body_rot, jnp.float32))
+    return jnp.min(kin.sole_lowest(spec, xpos, xmat), -1)
+
+
+def lowest_sole(spec: hu.HumanoidSpec, body_pos, body_rot) -> np.ndarray:
+    """Lowest sole-box z per frame [T] from the 24 bodies' poses [T, 24, 3] / [T, 24, 3, 3]."""
+    return np.asarray(_lowest_sole_jnp(spec, body_pos, body_rot))
+
+
 def reference_from_motion(spec: hu.HumanoidSpec, rotmats: jax.Array, root_trans: jax.Array, fps: float = 30.0,
-                          offsets=None) -> Reference:  # fmt: skip
+                          offsets=None, ground_feet: bool = False) -> Reference:  # fmt: skip
     """Jittable :func:`build_reference` of ONE clip (rotmats [T, 24, 3, 3], root [T, 3]).
 
     The same quantities as ``build_reference`` (tested against it), with
     ``jnp`` operations only, so the capture pipeline can build the tracking
     reference of an estimate inside its compiled program; vmap it over a
-    batch of windows. ``offsets`` [24, 3] defaults to the spec's skeleton.
+    batch of windows. ``offsets`` [24, 3] defaults to the spec's skeleton;
+    ``ground_feet`` as in ``build_reference`` (a static choice).
     """
     rotmats = jnp.asarray(rotmats, jnp.float32)
     root_trans = jnp.asarray(root_trans, jnp.float32)
@@ -116,6 +142,10 @@ def reference_from_motion(spec: hu.HumanoidSpec, rotmats: jax.Array, root_trans:
         offsets = sk.scaled_offsets(spec.shape)
     offsets = jnp.asarray(offsets, jnp.float32)
     pos, grot = kin.forward_kinematics(rotmats, root_trans, offsets)
+    if ground_feet:
+        lift = jnp.maximum(-_lowest_sole_jnp(spec, pos, grot), 0.0)
+        root_trans = root_trans.at[:, 2].add(lift)
+        pos = pos.at[..., 2].add(lift[:, None])
     qpos = hu.qpos_from_pose(spec, rotmats, root_trans)
     h = jnp.asarray(spec.hinge_qpos_adr.reshape(-1))
     hd = jnp.asarray(spec.hinge_dof_adr.reshape(-1))

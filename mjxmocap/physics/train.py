@@ -123,6 +123,9 @@ def default_config() -> ConfigDict:
     c.data.mirror = True  # add left-right mirrored copies
     c.data.bank = ""  # "" = the shipped bank
     c.data.max_stance_height_mm = 40.0
+    # Lift frames whose sole boxes are under the floor until they touch it
+    # (reference.build_reference): the bank's feet dip 13 mm (median) into it.
+    c.data.ground_feet = True
     c.data.include = ()  # clip names to keep; empty = every clip of the split
     c.network = ConfigDict()
     c.network.policy_hidden = (512, 512, 256)
@@ -319,7 +322,7 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
             clips, infos = load_clips(cfg)
         else:
             infos = [{"name": f"clip{i}"} for i in range(len(clips))]
-        ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz)
+        ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz, ground_feet=cfg.data.ground_feet)
         env = envlib.TrackingEnv(ref, cfg.env, spec)
         log(f"{len(clips)} clips, {ref.num_frames} frames")
     else:
