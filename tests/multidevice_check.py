@@ -4,7 +4,12 @@
 
 Compares, on the same inputs, one device against a mesh of N:
 - ``sampler``: the kinematic denoiser sampler (no physics) -> must agree to float rounding;
-- ``capture``: the full physics-guided capture (contact dynamics amplify rounding a little);
+- ``capture``: the full physics-guided capture sharded over N devices, batch row 0 =
+  capture_case. Its outputs go to OUT.json's folder as capture_row0.npz; test_parallel
+  compares them with the one-device capture of the same case that the main pytest
+  process compiles anyway (conftest.shipped_capture), so this process compiles the
+  capture once, not twice. Random draws are per element (partitionable threefry),
+  so row 0 of a batch draws what a batch of one draws;
 - ``ppo``: Brax PPO on a toy task over N devices learns, checkpoints and reports N devices.
 """
 
@@ -14,6 +19,7 @@ import sys
 import time
 
 N = int(sys.argv[1])
+OUT = os.path.abspath(sys.argv[2])
 os.environ["XLA_FLAGS"] = (
     f"--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_force_host_platform_device_count={N}"
 )
@@ -71,28 +77,33 @@ def main():
     many = parallel.to_host(parallel.shard_batched(sample, mesh, batched=(2, 3, 4))(params, key, kpN, cfN, camN))
     res["sampler_max_abs_diff"] = diff(one, many[: len(kp)])
 
-    # -- the whole capture
-    fn = P.make_capture(models)
+    # -- the whole capture, sharded: row 0 = capture_case, the other rows other held-out clips
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from capture_case import STRIDE, capture_case
+    from capture_case import T as T_CASE
+
+    kw0, cw0, cam0 = capture_case(models)
+    rows_k, rows_c, rows_cam = [kw0], [cw0], [cam0]
+    for i, m in enumerate(clips[: N - 1]):
+        s = syn.synthesize(jax.random.PRNGKey(10 + i), m.root_trans[:T_CASE], m.rot6d[:T_CASE], off, lm,
+                           models.dn_cfg.obs)  # fmt: skip
+        kw, cw = P.window_batch(np.asarray(s.kp2d), np.asarray(s.conf), models.window, STRIDE, len(kw0))
+        rows_k.append(kw)
+        rows_c.append(cw)
+        rows_cam.append(jax.tree.map(np.asarray, s.camera))
+    camB = jax.tree.map(lambda *a: np.stack(a), *rows_cam)
+    kpB, cfB, camB = parallel.put_batch((np.stack(rows_k), np.stack(rows_c), camB), mesh)
+    capN = parallel.shard_batched(P.make_capture(models), mesh, batched=(2, 3, 4))
     t = time.time()
-    one = jax.tree.map(np.asarray, jax.jit(fn)(params, key, kp, cf, cam))
-    res["capture_1_s"] = time.time() - t
-    capN = parallel.shard_batched(fn, mesh, batched=(2, 3, 4))
-    t = time.time()
-    outN = capN(params, key, kpN, cfN, camN)
+    outN = capN(params, key, kpB, cfB, camB)
     res["capture_n_s"] = time.time() - t
     res["capture_out_sharding"] = str(outN["qpos"].sharding.spec)
     res["capture_shards"] = len(outN["qpos"].addressable_shards)
     many = parallel.to_host(outN)
-    res["capture"] = {}
-    for k in one:
-        a, b = one[k], many[k][: len(kp)]
-        if a.dtype == bool:
-            res["capture"][k] = float(np.mean(a != b))
-        else:
-            res["capture"][k] = {"max": diff(a, b), "mean": float(np.mean(np.abs(a - b)))}
+    res["capture_rows_finite"] = bool(all(np.all(np.isfinite(np.asarray(v, np.float32))) for v in many.values()))
+    np.savez(os.path.join(os.path.dirname(OUT), "capture_row0.npz"), **{k: np.asarray(v[0]) for k, v in many.items()})
 
     # -- Brax PPO over N devices (tiny toy task from test_physics_train)
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     import tempfile
 
     from test_physics_train import Reach, _cfg
@@ -110,5 +121,5 @@ def main():
 
 if __name__ == "__main__":
     out = main()
-    with open(sys.argv[2], "w") as f:
+    with open(OUT, "w") as f:
         json.dump(out, f, indent=2)

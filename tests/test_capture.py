@@ -132,49 +132,29 @@ def test_guided_sample_without_gradient_feeds_zeros():
 
 
 # -- the compiled capture on the shipped weights (one compile, CPU) --------------------
-@pytest.fixture(scope="module")
-def shipped():
-    return P.load_models(**P.default_model_paths())
-
-
 @pytest.mark.slow
-def test_compiled_capture_runs_and_does_not_retrace(shipped):
-    models, params = shipped
-    bank = MotionBank.load()
-    m = next(mo for mo, info in bank.clips("heldout", mirror=False) if info["name"] == "cmubvh_131_03")
-    T = 70
-    off, lm = feat.default_offsets(np.asarray(models.spec.shape))
-    from mjxmocap.vision import synthetic as syn
-
-    s = syn.synthesize(jax.random.PRNGKey(1), m.root_trans[:T], m.rot6d[:T], off, lm, models.dn_cfg.obs)
-    kw, cw = P.window_batch(np.asarray(s.kp2d), np.asarray(s.conf), models.window, 32)
-    traces = []
-    fn = P.make_capture(models)
-
-    def counted(*a):
-        traces.append(1)
-        return fn(*a)
-
-    cap = jax.jit(counted)
-    cam = jax.tree.map(lambda a: jnp.asarray(a)[None], s.camera)
-    args = (params, jax.random.PRNGKey(0), jnp.asarray(kw)[None], jnp.asarray(cw)[None], cam)
-    out = jax.block_until_ready(cap(*args))
-    out2 = jax.block_until_ready(cap(params, jax.random.PRNGKey(1), *args[2:]))
-    assert len(traces) == 1
-    NW = P.num_windows(T, models.window, 32)
+def test_compiled_capture_runs_and_does_not_retrace(shipped, shipped_capture):
+    # conftest.shipped_capture: capture_case (70 frames of a held-out clip, synthetic
+    # detections) through jit(make_capture), called with two keys
+    models, _ = shipped
+    out, out2 = shipped_capture["out"], shipped_capture["out2"]
+    assert shipped_capture["compiles"] == 1, "the second call compiled again"
+    T, S = 70, 32
+    NW = P.padded_windows(T, models.window, S)
     assert out["qpos"].shape == (1, NW, models.window, models.spec.model.nq)
     for v in (*out.values(), *out2.values()):
         assert np.all(np.isfinite(np.asarray(v, np.float32)))
+    assert float(jnp.abs(out["x_kin"] - out2["x_kin"]).max()) > 1e-3  # the key reaches the sampler
     # the simulated humanoid stays on the floor: soles neither deep under it nor high above on average
     # (a start on the estimate may begin in the floor: contact pushes it out within a few frames)
-    sole = P.stitch(np.asarray(out["sole_height"][0]), T, 32)[3:]
-    ok = P.stitch(np.asarray(out["success"][0]), T, 32)[3:]
+    sole = P.stitch(np.asarray(out["sole_height"][0]), T, S)[3:]
+    ok = P.stitch(np.asarray(out["success"][0]), T, S)[3:]
     sole = sole[ok]
     lowest = sole.min(-1)  # the lower foot per frame
     # MuJoCo's soft contacts let a stomping foot sink a few cm for a frame or two
     assert np.percentile(lowest, 5) > -0.04 and lowest.min() > -0.10 and np.median(lowest) < 0.10
-    # the simulation stays near the kinematic estimate on most frames
-    assert float(np.mean(out["success"])) > 0.5
+    # the simulation stays near the kinematic estimate on most frames of the clip
+    assert float(np.mean(ok)) > 0.5
 
 
 # -- the CLI end to end on a few seconds of the bundled clip ----------------------------

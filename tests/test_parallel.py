@@ -61,7 +61,9 @@ def four_devices(tmp_path_factory):
     r = subprocess.run([sys.executable, os.path.join(HERE, "multidevice_check.py"), "4", str(out)],
                        env=env, capture_output=True, text=True, timeout=1500)  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:]
-    return json.loads(out.read_text())
+    res = json.loads(out.read_text())
+    res["capture_row0"] = dict(np.load(out.parent / "capture_row0.npz"))
+    return res
 
 
 @pytest.mark.slow
@@ -72,14 +74,32 @@ def test_sharded_sampler_equals_one_device(four_devices):
 
 
 @pytest.mark.slow
-def test_sharded_capture_matches_one_device(four_devices):
+def test_sharded_capture_matches_one_device(four_devices, shipped_capture):
     r = four_devices
     assert r["capture_shards"] == 4 and r["capture_out_sharding"] == "P('batch',)"
-    c = r["capture"]
-    # contact dynamics amplify rounding on a few frames; the motion is the same
-    assert c["joints"]["mean"] < 1e-3 and c["joints"]["max"] < 0.05
-    assert c["x_kin"]["mean"] < 1e-3
-    assert c["success"] <= 0.02 and c["contacts"] <= 0.02
+    assert r["capture_rows_finite"]
+    # Row 0 of the 4-device batch against the same clip captured alone, on one device, in the
+    # pytest process, over the clip's frames (stitched as the CLI does). The two processes run
+    # XLA with different device counts, so rounding differs from the first operation on, and
+    # contact dynamics amplify it: the bound is 3 mm on average (a tenth of a joint's
+    # tracking error), 5 cm at worst on a frame, and 2 % of frames for success / contact flags.
+    from capture_case import STRIDE, T
+
+    from mjxmocap.capture import pipeline as P
+
+    one = {k: np.asarray(v[0]) for k, v in shipped_capture["out"].items()}
+    many = r["capture_row0"]
+    assert set(one) == set(many)
+    for k in one:
+        assert one[k].shape == many[k].shape, k
+        if k == "loss_2d":
+            continue
+        a, b = P.stitch(one[k], T, STRIDE), P.stitch(many[k], T, STRIDE)
+        if a.dtype == bool:
+            assert np.mean(a != b) <= 0.02, k
+        elif k in ("joints", "x_kin"):
+            err = np.abs(a.astype(np.float64) - b)
+            assert err.mean() < 3e-3 and err.max() < 0.05, (k, err.mean(), err.max())
 
 
 @pytest.mark.slow
