@@ -43,3 +43,15 @@ def test_cli_runs_pd_baseline_on_heldout_and_rejects_a_missing_policy(tmp_path, 
         assert res["splits"][key]["overall"]["success_rate"] > 0.5
     assert ev.main(["--policy", str(tmp_path / "nope.msgpack"), "--out", str(out)]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+def test_policies_from_before_grounding_load_as_they_were_trained(tmp_path):
+    import shutil
+
+    cfg, *_ = ev.load_policy(ev.DEFAULT_POLICY)  # trained before data.ground_feet existed
+    assert cfg.data.ground_feet is False
+    meta = json.loads(open(ev.DEFAULT_POLICY.replace(".msgpack", ".json")).read())
+    meta["config"]["data"]["ground_feet"] = True
+    shutil.copy(ev.DEFAULT_POLICY, tmp_path / "p.msgpack")
+    (tmp_path / "p.json").write_text(json.dumps(meta))
+    assert ev.load_policy(str(tmp_path / "p.msgpack"))[0].data.ground_feet is True

@@ -225,6 +225,8 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
                                               fail_distance=c.fail_distance, reset_on_fail=c.reset_on_fail,
                                               contact_height=c.contact_height, save_frame=S)  # fmt: skip
     fps = float(models.policy_cfg.env.control_hz)
+    # the estimate's frames with soles under the floor are lifted if the policy was trained so
+    ground = bool(models.policy_cfg.data.ground_feet)
     K = int(c.num_steps)
     s = 0 if c.mode in ("denoise", "vae") else int(c.physics_steps)
     W = models.window
@@ -241,7 +243,7 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
         def physics_fn(x):
             root, r6 = jax.vmap(feat.motion_from_camera)(x, camera)
             rm = rot.rot6d_to_matrix(r6)
-            ref = jax.vmap(lambda r, t: reflib.reference_from_motion(spec, r, t, fps, offsets))(rm, root)
+            ref = jax.vmap(lambda r, t: reflib.reference_from_motion(spec, r, t, fps, offsets, ground))(rm, root)
             tr, nxt = jax.vmap(track, in_axes=(None, 0, 0))(params["policy"], ref, start)
             lms = kin.landmarks_from_joints(tr.body_pos, tr.body_rot, lm_off)  # world [B, W, L, 3]
             lms_c = jnp.einsum("bij,btlj->btli", camera.R, lms) + camera.t[:, None, None, :]

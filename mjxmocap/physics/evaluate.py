@@ -48,6 +48,8 @@ def load_policy(path: str):
         meta = json.load(f)
     cfg = trainlib.default_config().copy_and_resolve_references()
     _merge(cfg, meta["config"])
+    if "ground_feet" not in meta["config"].get("data", {}):
+        cfg.data.ground_feet = False  # trained before references were grounded: as it was trained
     obs, act = int(meta["obs_size"]), int(meta["action_size"])
     params = trainlib.load_params(path, trainlib.params_template(cfg, obs, act))
     return cfg, params, obs, act, meta
