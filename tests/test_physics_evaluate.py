@@ -48,10 +48,11 @@ def test_cli_runs_pd_baseline_on_heldout_and_rejects_a_missing_policy(tmp_path, 
 def test_policies_from_before_grounding_load_as_they_were_trained(tmp_path):
     import shutil
 
-    cfg, *_ = ev.load_policy(ev.DEFAULT_POLICY)  # trained before data.ground_feet existed
-    assert cfg.data.ground_feet is False
     meta = json.loads(open(ev.DEFAULT_POLICY.replace(".msgpack", ".json")).read())
-    meta["config"]["data"]["ground_feet"] = True
     shutil.copy(ev.DEFAULT_POLICY, tmp_path / "p.msgpack")
-    (tmp_path / "p.json").write_text(json.dumps(meta))
-    assert ev.load_policy(str(tmp_path / "p.msgpack"))[0].data.ground_feet is True
+    for saved, want in ((None, False), (True, True), (False, False)):
+        meta["config"]["data"].pop("ground_feet", None)  # None: a policy from before data.ground_feet existed
+        if saved is not None:
+            meta["config"]["data"]["ground_feet"] = saved
+        (tmp_path / "p.json").write_text(json.dumps(meta))
+        assert ev.load_policy(str(tmp_path / "p.msgpack"))[0].data.ground_feet is want, saved
