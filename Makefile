@@ -18,8 +18,13 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
+# The suite is mostly XLA compiles, and a compile runs on one core: two
+# pytest-xdist workers (whole files each, so module fixtures build once)
+# keep both cores of a 2-core CI machine busy. They share the session's
+# persistent compile cache (tests/conftest.py). TEST_WORKERS=0: one process.
+TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(PY) -m pytest tests
+	$(PY) -m pytest tests -n $(TEST_WORKERS) --dist loadfile
 
 lint: $(STAMP)
 	$(PY) -m ruff check mjxmocap tests experiments

@@ -15,7 +15,9 @@ def get_config():
     # The policy ships in assets/ (about 4 MB at these sizes); the value
     # network only lives in training checkpoints, so it can be wider.
     c.network.policy_hidden = (512, 512, 256)
-    c.network.value_hidden = (1024, 512, 256)
+    # 512-512-256: the size of the shipped training state
+    # (assets/policy/training_state.msgpack), so a run resumes with its critic.
+    c.network.value_hidden = (512, 512, 256)
     c.ppo.num_timesteps = 400_000_000
     c.ppo.num_envs = 4096
     # One 20-step unroll per env per update (256 x 16 = 4096 sequences,
@@ -27,7 +29,10 @@ def get_config():
     c.ppo.unroll_length = 20
     c.ppo.num_updates_per_batch = 4
     c.ppo.episode_length = 300
-    c.ppo.num_evals = 100  # = checkpoints; every 4M steps
+    c.ppo.num_evals = 200  # = checkpoints; every 2M steps (about 50 s on an H200)
+    # Fine-tuning a trained policy (GPU rounds 3-4 resumed the CPU-run-4
+    # state at 1e-4: training episodes 15 -> 22 frames over 30.7 M steps).
+    c.ppo.learning_rate = 1e-4
     c.ppo.num_eval_envs = 512
     # Measured on the H100: 321 s before the first update, 173 s of it the
     # eval rollout's compile. Report training-episode metrics instead and

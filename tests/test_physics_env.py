@@ -156,6 +156,7 @@ def test_env_jit_shapes_no_nan_no_retrace_and_pd_stands(standing_env):
             break
     assert int(s.info["frame"]) == 149 and float(s.metrics["max_err"]) < 0.1
     assert len(traces) == 1, "second call of the jitted step traced again"
+    assert set(s.metrics) == set(envlib.METRIC_KEYS)  # the capture tracker builds States with these keys
     assert np.all(np.isfinite(np.asarray(s.obs)))
     assert abs(float(s.pipeline_state.qpos[2]) - z0) < 0.03
     assert float(s.metrics["max_err"]) < 0.1

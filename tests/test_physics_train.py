@@ -1,5 +1,6 @@
 """PPO pipeline (our wrappers, networks, checkpoints) learns a task with a tiny budget."""
 
+import json
 from pathlib import Path
 
 import jax
@@ -108,6 +109,11 @@ def test_policy_export_drops_the_value_net_and_loads_back(tmp_path):
     for a, b in zip(jax.tree.leaves(back[2]), jax.tree.leaves(tmpl[2]), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))  # value net: the template's
     assert (tmp_path / "ship.json").exists()
+    train.export_policy(src, str(tmp_path / "state.msgpack"), with_value=True)  # a training state
+    back = train.load_params(str(tmp_path / "state.msgpack"), tmpl)
+    for a, b in zip(jax.tree.leaves(back[2]), jax.tree.leaves(params[2]), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=2e-3, atol=2e-3)  # float16 critic kept
+    assert json.loads((tmp_path / "state.json").read_text())["value_network"] == "float16"
 
 
 def test_value_from_takes_normaliser_and_critic_from_another_checkpoint(tmp_path):

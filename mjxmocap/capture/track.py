@@ -79,7 +79,6 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
     mx = base_env._mx
     body_ids = np.asarray(spec.body_ids)
     zero = jnp.zeros((), jnp.float32)
-    metric_keys = ("r_pos", "r_rot", "r_vel", "r_angvel", "power", "slide", "sink", "mean_err", "max_err")
     k0 = jax.random.PRNGKey(0)
 
     def on_reference(d, ref, f):
@@ -116,7 +115,7 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
         d0 = jax.tree.map(lambda a, b: jnp.where(use, a, b), d_start, on_reference(d_start, ref, 0))
         info = {"frame": jnp.zeros((), jnp.int32), "clip": jnp.zeros((), jnp.int32), "noise_key": k0,
                 "noise_params": jnp.zeros(10), "rng": k0}  # fmt: skip
-        s0 = brax_base.State(d0, env._observe(d0, info), zero, zero, {k: zero for k in metric_keys}, info)
+        s0 = brax_base.State(d0, env._observe(d0, info), zero, zero, {k: zero for k in envlib.METRIC_KEYS}, info)
 
         def body(carry, _):
             s, saved = carry

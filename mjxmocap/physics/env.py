@@ -109,6 +109,11 @@ def tracking_reward(w: ConfigDict, fps: float, pos0, rot0, pos1, rot1, ref_pos, 
     return sum(terms.values()) - w.w_power * power, terms, dist
 
 
+# Every key of State.metrics (reset fills them with zeros; step sets them all).
+# The capture's tracker builds its States with the same keys.
+METRIC_KEYS = ("r_pos", "r_rot", "r_vel", "r_angvel", "power", "slide", "sink", "mean_err", "max_err")
+
+
 def foot_penalty(w: ConfigDict, foot0, foot1, ref_foot0, ref_foot1, sole):
     """Foot sliding and sinking penalties of one control step (see default_config).
 
@@ -197,8 +202,7 @@ class TrackingEnv(brax_base.Env):
         }
         obs = self._observe(data, info)
         zero = jnp.zeros((), jnp.float32)
-        metrics = {"r_pos": zero, "r_rot": zero, "r_vel": zero, "r_angvel": zero, "power": zero,
-                   "slide": zero, "sink": zero, "mean_err": zero, "max_err": zero}  # fmt: skip
+        metrics = {k: zero for k in METRIC_KEYS}
         return brax_base.State(data, obs, zero, zero, metrics, info)
 
     def step(self, state: brax_base.State, action: jax.Array) -> brax_base.State:

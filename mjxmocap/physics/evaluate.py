@@ -7,7 +7,8 @@
 Each clip is tracked from its first frame to its last with the deterministic
 policy, once with the clean reference and once with the documented reference
 noise (physics/noise.py, every episode noisy), all clips in one jitted,
-vmapped rollout. Per clip and overall it reports: success (UHC/PHC rule: the
+vmapped rollout (clean and noisy share its compiled program: the noise
+switch is an argument). Per clip and overall it reports: success (UHC/PHC rule: the
 clip fails as soon as the mean body distance to the clean reference exceeds
 0.5 m), mean body-position error (mm, over the frames before a failure),
 foot sliding (mm/frame where the reference foot is planted) and ground
@@ -67,24 +68,27 @@ def _merge(cfg, d):
             cfg[k] = tuple(v) if isinstance(cur, tuple) else type(cur)(v) if cur is not None else v
 
 
-def rollout_clips(env: envlib.TrackingEnv, policy, num_steps: int, noisy: bool, seed: int = 0):
-    """Track every clip of env.ref from its frame 0 for num_steps steps (vmapped)."""
+def make_rollout(env: envlib.TrackingEnv, policy, num_steps: int):
+    """Jitted ``f(noisy, seed) -> (pos, sole, frame)``: every clip of env.ref
+    tracked from its frame 0 for num_steps steps (vmapped over clips).
+
+    ``noisy`` is traced (the episode's noise switch, ``noise_params[0]``; 0
+    leaves the reference untouched), so the clean and the noisy evaluation
+    run one compiled program.
+    """
     ref = env.ref
     n = ref.num_clips
 
-    def start(c, key):
+    def start(c, key, noisy):
         s = env.reset(key)
         f = ref.clip_start[c]
         data = env.data_at(ref.qpos[f], ref.qvel[f])
         info = {**s.info, "frame": f.astype(jnp.int32), "clip": c.astype(jnp.int32)}
-        if noisy:
-            info["noise_params"] = info["noise_params"].at[0].set(1.0)
-        else:
-            info["noise_params"] = info["noise_params"].at[0].set(0.0)
+        info["noise_params"] = info["noise_params"].at[0].set(noisy)
         return s.replace(pipeline_state=data, info=info, obs=env._observe(data, info))
 
-    def one(c, key):
-        s0 = start(c, key)
+    def one(c, key, noisy):
+        s0 = start(c, key, noisy)
 
         def body(s, k):
             a, _ = policy(s.obs, k)
@@ -97,8 +101,12 @@ def rollout_clips(env: envlib.TrackingEnv, policy, num_steps: int, noisy: bool, 
         _, (pos, sole, frame) = jax.lax.scan(body, s0, keys)
         return pos, sole, frame
 
-    keys = jax.random.split(jax.random.PRNGKey(seed), n)
-    return jax.jit(jax.vmap(one))(jnp.arange(n), keys)
+    @jax.jit
+    def run(noisy, seed):
+        keys = jax.random.split(jax.random.PRNGKey(seed), n)
+        return jax.vmap(one, in_axes=(0, 0, None))(jnp.arange(n), keys, jnp.float32(noisy))
+
+    return run
 
 
 def summarize(ref: reflib.Reference, pos, sole, frame, names) -> list[dict]:
@@ -172,15 +180,15 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
             clips = [(r[:max_frames], m[:max_frames]) for r, m in clips]
         ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz, ground_feet=dcfg.data.ground_feet)
         names = [i["name"] for i in infos]
+        ecfg = cfg.env.copy_and_resolve_references()
+        ecfg.noise.enabled = True  # switched per episode: noise_params[0] = 0 (clean) or 1
+        ecfg.init_hinge_noise = 0.0
+        ecfg.physics = physics
+        env = envlib.TrackingEnv(ref, ecfg, spec)
+        run = make_rollout(env, policy, int(np.max(np.asarray(ref.clip_len))) - 1)
         for noisy in (False, True):
-            ecfg = cfg.env.copy_and_resolve_references()
-            ecfg.noise.enabled = noisy
-            ecfg.init_hinge_noise = 0.0
-            ecfg.physics = physics
-            env = envlib.TrackingEnv(ref, ecfg, spec)
-            steps = int(np.max(np.asarray(ref.clip_len))) - 1
             t = time.time()
-            out = rollout_clips(env, policy, steps, noisy)
+            out = run(float(noisy), 0)
             jax.block_until_ready(out)
             rows = summarize(ref, *out, names)
             key = f"{split}_{'noisy' if noisy else 'clean'}"

@@ -241,20 +241,27 @@ def load_params(path: str, template):
     return jax.tree.map(lambda a: np.asarray(a, np.float32) if np.asarray(a).dtype == np.float16 else a, params)
 
 
-def export_policy(src: str, dst: str, extra_meta: dict | None = None) -> None:
-    """Ship a checkpoint: normaliser (float32) + policy (float16), no value network; JSON beside it."""
+def export_policy(src: str, dst: str, extra_meta: dict | None = None, with_value: bool = False) -> None:
+    """Ship a checkpoint: normaliser (float32) + policy (float16), no value network; JSON beside it.
+
+    ``with_value``: keep the value network too (float16), for a training
+    state that the next run resumes from with a trained critic.
+    """
     with open(src, "rb") as f:
         state = serialization.msgpack_restore(f.read())
     def half(t):
         return jax.tree.map(lambda a: np.asarray(a).astype(np.float16) if np.asarray(a).dtype == np.float32 else a, t)
 
     out = {"0": state["0"], "1": half(state["1"])}
+    if with_value:
+        out["2"] = half(state["2"])
     os.makedirs(os.path.dirname(dst) or ".", exist_ok=True)
     with open(dst, "wb") as f:
         f.write(serialization.msgpack_serialize(out))
     with open(os.path.splitext(src)[0] + ".json") as f:
         meta = json.load(f)
-    meta.update({"exported_from": src, "policy_dtype": "float16", "value_network": "not shipped"}, **(extra_meta or {}))
+    meta.update({"exported_from": src, "policy_dtype": "float16",
+                 "value_network": "float16" if with_value else "not shipped"}, **(extra_meta or {}))  # fmt: skip
     with open(os.path.splitext(dst)[0] + ".json", "w") as f:
         json.dump(meta, f, indent=2, default=str)
 
