@@ -95,7 +95,15 @@ def test_sharded_capture_matches_one_device(four_devices, shipped_capture):
         if k == "loss_2d":
             continue
         a, b = P.stitch(one[k], T, STRIDE), P.stitch(many[k], T, STRIDE)
-        if a.dtype == bool:
+        if k == "contacts":
+            # a contact flag is sole height < contact_height: rounding flips the flags of soles
+            # that hover at that height. Flips elsewhere must stay as rare as success flips.
+            hover = P.default_config().contact_height
+            h1, h2 = (P.stitch(x["sole_height"], T, STRIDE) for x in (one, many))
+            near = np.minimum(np.abs(h1 - hover), np.abs(h2 - hover)) < 0.01
+            flips = a != b
+            assert np.mean(flips & ~near) <= 0.02, (flips.sum(), (flips & ~near).sum())
+        elif a.dtype == bool:
             assert np.mean(a != b) <= 0.02, k
         elif k in ("joints", "x_kin"):
             err = np.abs(a.astype(np.float64) - b)

@@ -41,6 +41,10 @@ def test_cli_runs_pd_baseline_on_heldout_and_rejects_a_missing_policy(tmp_path, 
         # 7 steps of PD on the reference stay on their feet and near it
         assert all(np.isfinite(r["mean_body_error_mm"]) and r["mean_body_error_mm"] < 200 for r in rows)
         assert res["splits"][key]["overall"]["success_rate"] > 0.5
+    # one compiled rollout for both: its traced noise switch must still add the noise
+    splits = res["splits"]
+    clean, noisy = ([r["mean_body_error_mm"] for r in splits[k]["clips"]] for k in ("heldout_clean", "heldout_noisy"))
+    assert not np.allclose(clean, noisy, rtol=1e-3)
     assert ev.main(["--policy", str(tmp_path / "nope.msgpack"), "--out", str(out)]) == 2
     assert "not found" in capsys.readouterr().err
 
