@@ -120,6 +120,10 @@ def test_noise_is_deterministic_and_scaled():
     cfg.clean_prob = 1.0
     p_clean = noise_lib.episode_params(cfg, key)
     np.testing.assert_allclose(noise_lib.corrupt_qpos(cfg, key, p_clean, q, jnp.int32(4), adr, 30.0), q, atol=1e-7)
+    # The placeholder the tracker and the observation sizing use has the same layout and is clean.
+    assert params.shape == noise_lib.clean_params().shape == (noise_lib.NUM_EPISODE_PARAMS,)
+    np.testing.assert_allclose(
+        noise_lib.corrupt_qpos(cfg, key, noise_lib.clean_params(), q, jnp.int32(4), adr, 30.0), q, atol=1e-7)
 
 
 @pytest.fixture(scope="module")

@@ -33,6 +33,7 @@ from flax import struct
 from mujoco import mjx
 
 from mjxmocap.physics import env as envlib
+from mjxmocap.physics import noise as noise_lib
 from mjxmocap.physics import reference as reflib
 from mjxmocap.physics import train as trainlib
 from mjxmocap.physics.env import sole_lowest  # noqa: F401 (re-exported)
@@ -114,7 +115,7 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
         d_start, use = start
         d0 = jax.tree.map(lambda a, b: jnp.where(use, a, b), d_start, on_reference(d_start, ref, 0))
         info = {"frame": jnp.zeros((), jnp.int32), "clip": jnp.zeros((), jnp.int32), "noise_key": k0,
-                "noise_params": jnp.zeros(10), "rng": k0}  # fmt: skip
+                "noise_params": noise_lib.clean_params(), "rng": k0}  # fmt: skip
         s0 = brax_base.State(d0, env._observe(d0, info), zero, zero, {k: zero for k in envlib.METRIC_KEYS}, info)
 
         def body(carry, _):

@@ -318,6 +318,6 @@ class TrackingEnv(brax_base.Env):
     def _observe_dummy(self) -> int:
         d = jax.eval_shape(lambda: mjx.forward(self._mx, mjx.make_data(self._mx)))
         info = {"frame": jnp.zeros((), jnp.int32), "clip": jnp.zeros((), jnp.int32),
-                "noise_key": jax.random.PRNGKey(0), "noise_params": jnp.zeros(10)}  # fmt: skip
+                "noise_key": jax.random.PRNGKey(0), "noise_params": noise_lib.clean_params()}  # fmt: skip
         out = jax.eval_shape(lambda dd: self._observe(dd, info), d)
         return out.shape[0]

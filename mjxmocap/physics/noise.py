@@ -28,6 +28,9 @@ from ml_collections import ConfigDict
 
 from mjxmocap.body import rotations as rot
 
+# length of the per-episode parameter vector ``episode_params`` returns
+NUM_EPISODE_PARAMS = 10
+
 
 def default_noise_config() -> ConfigDict:
     c = ConfigDict()
@@ -44,7 +47,7 @@ def default_noise_config() -> ConfigDict:
 
 
 def episode_params(cfg: ConfigDict, key: jax.Array) -> jax.Array:
-    """Per-episode scalars [10]: on, z0, a, f, phi, sx_amp, sy_amp, f_s, phi_s, (spare)."""
+    """Per-episode scalars [NUM_EPISODE_PARAMS]: on, z0, a, f, phi, sx_amp, sy_amp, f_s, phi_s, (spare)."""
     k = jax.random.split(key, 9)
     on = (jax.random.uniform(k[0]) >= cfg.clean_prob).astype(jnp.float32) * float(cfg.enabled)
     h = cfg.height_drift_m
@@ -57,6 +60,11 @@ def episode_params(cfg: ConfigDict, key: jax.Array) -> jax.Array:
     fs = jax.random.uniform(k[7], minval=0.1, maxval=0.5)
     phis = jax.random.uniform(k[8], maxval=2 * jnp.pi)
     return jnp.stack([on, z0, a, f, phi, sx, sy, fs, phis, jnp.zeros(())])
+
+
+def clean_params() -> jax.Array:
+    """Episode parameters that leave the reference untouched (the switch ``on`` is 0)."""
+    return jnp.zeros(NUM_EPISODE_PARAMS)
 
 
 def corrupt_qpos(cfg: ConfigDict, key: jax.Array, params: jax.Array, qpos: jax.Array, frame: jax.Array,
