@@ -33,8 +33,9 @@ def shipped():
 def shipped_capture(shipped):
     """The compiled capture of capture_case on one device, called twice (keys 0 and 1).
 
-    Returns {"out", "out2", "compiles", "inputs"}; ``compiles`` counts the
-    programs the jitted function built over both calls (1 = no retrace).
+    Returns {"out", "out2", "again", "compiles", "inputs"}; ``again`` is a third
+    call with key 0 (reproducibility); ``compiles`` counts the programs the
+    jitted function built over the calls (1 = no retrace).
     """
     from capture_case import batched, capture_case
 
@@ -46,5 +47,6 @@ def shipped_capture(shipped):
     args = batched(kw, cw, cam)
     out = jax.block_until_ready(cap(params, jax.random.PRNGKey(0), *args))
     out2 = jax.block_until_ready(cap(params, jax.random.PRNGKey(1), *args))
-    return {"out": jax.tree.map(jax.numpy.asarray, out), "out2": out2, "compiles": cap._cache_size(),
+    again = jax.block_until_ready(cap(params, jax.random.PRNGKey(0), *args))
+    return {"out": jax.tree.map(jax.numpy.asarray, out), "out2": out2, "again": again, "compiles": cap._cache_size(),
             "inputs": (kw, cw, cam)}  # fmt: skip

@@ -145,6 +145,10 @@ def test_compiled_capture_runs_and_does_not_retrace(shipped, shipped_capture):
     for v in (*out.values(), *out2.values()):
         assert np.all(np.isfinite(np.asarray(v, np.float32)))
     assert float(jnp.abs(out["x_kin"] - out2["x_kin"]).max()) > 1e-3  # the key reaches the sampler
+    # the same key gives the same capture, bit for bit (the simulation is chaotic: a rounding
+    # difference grows to tracking failures in other frames, so "close" would hide a race)
+    for k, v in out.items():
+        np.testing.assert_array_equal(np.asarray(v), np.asarray(shipped_capture["again"][k]), err_msg=k)
     # the simulated humanoid stays on the floor: soles neither deep under it nor high above on average
     # (a start on the estimate may begin in the floor: contact pushes it out within a few frames)
     sole = P.stitch(np.asarray(out["sole_height"][0]), T, S)[3:]

@@ -83,7 +83,9 @@ def test_sharded_capture_matches_one_device(four_devices, shipped_capture):
     # XLA with different device counts, so rounding differs from the first operation on, and the
     # simulation is chaotic: measured, joints agree to 1e-5 m on the first frames, the median
     # frame to 2.5 mm, but where one side fails to track and re-initialises and the other does
-    # not (near the clip's end) frames differ by up to 0.8 m. Window 0 (the first STRIDE frames)
+    # not (near the clip's end) frames differ by up to 0.8 m. Each side on its own is
+    # reproducible: two processes of each gave bit-identical outputs (measured, 2026-12-17),
+    # so the difference is the device count's rounding, not a race. Window 0 (the first STRIDE frames)
     # depends on no later window, so it must agree tightly: joints within 1 cm on every frame,
     # flags on 95 % of its frames (contact flags where a sole hovers within 1 cm of the contact
     # height may flip); over the whole clip the median frame within 2 cm. Another clip or
