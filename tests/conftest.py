@@ -31,7 +31,7 @@ def shipped():
 
 @pytest.fixture(scope="session")
 def shipped_capture(shipped):
-    """The compiled capture of capture_case on one device, called twice (keys 0 and 1).
+    """The compiled capture of capture_case on one device, called with keys 0, 1 and 0 again.
 
     Returns {"out", "out2", "again", "compiles", "inputs"}; ``again`` is a third
     call with key 0 (reproducibility); ``compiles`` counts the programs the
