@@ -28,6 +28,7 @@ def test_summarize_applies_the_half_metre_rule_and_scores_before_the_failure():
     np.testing.assert_allclose(rows[1]["mean_body_error_mm"], 10.0, rtol=1e-3)  # the frames before it only
     o = ev._overall(rows)
     assert o["success_rate"] == 0.5 and o["clips"] == 2
+    assert [r["frames_before_failure"] for r in rows] == [steps, 6] and o["mean_frames_before_failure"] == 8.5
 
 
 def test_cli_runs_pd_baseline_on_heldout_and_rejects_a_missing_policy(tmp_path, capsys):

@@ -10,7 +10,8 @@ noise (physics/noise.py, every episode noisy), all clips in one jitted,
 vmapped rollout (clean and noisy share its compiled program: the noise
 switch is an argument). Per clip and overall it reports: success (UHC/PHC rule: the
 clip fails as soon as the mean body distance to the clean reference exceeds
-0.5 m), mean body-position error (mm, over the frames before a failure),
+0.5 m), the frames tracked before that failure (the clip's steps, length - 1, when
+none), mean body-position error (mm, over the frames before a failure),
 foot sliding (mm/frame where the reference foot is planted) and ground
 penetration of the foot soles (mean depth mm, share of frames > 5 mm).
 No helper forces exist in the env; every result says so.
@@ -127,6 +128,7 @@ def summarize(ref: reflib.Reference, pos, sole, frame, names) -> list[dict]:
         rows.append({
             "clip": name, "frames": n, "success": bool(len(over) == 0),
             "failed_at_frame": None if not len(over) else fail,
+            "frames_before_failure": fail,  # the clip's steps when it never fails
             "mean_body_error_mm": float(1000 * dist[ok].mean()),
             "foot_sliding_mm": slide,
             "penetration_mm": float(1000 * depth.max(-1).mean()),
@@ -141,6 +143,7 @@ def _overall(rows):
     return {
         "clips": len(rows),
         "success_rate": float(np.mean([r["success"] for r in rows])),
+        "mean_frames_before_failure": float(np.mean([r["frames_before_failure"] for r in rows])),
         "mean_body_error_mm": float(np.mean([r["mean_body_error_mm"] for r in rows])),
         "foot_sliding_mm": float(np.mean([r["foot_sliding_mm"] for r in rows])),
         "penetration_mm": float(np.mean([r["penetration_mm"] for r in rows])),
@@ -199,7 +202,8 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
                 log(f"{r['clip']:34s} {r['frames']:6d} {'yes' if r['success'] else 'NO':>3s} "
                     f"{r['mean_body_error_mm']:8.1f} {r['foot_sliding_mm']:7.2f} {r['penetration_mm']:7.2f}")
             o = results["splits"][key]["overall"]
-            log(f"{'overall':34s} success {100 * o['success_rate']:.1f}%  err {o['mean_body_error_mm']:.1f} mm  "
+            log(f"{'overall':34s} success {100 * o['success_rate']:.1f}%  "
+                f"frames {o['mean_frames_before_failure']:.1f}  err {o['mean_body_error_mm']:.1f} mm  "
                 f"slide {o['foot_sliding_mm']:.2f} mm  pen {o['penetration_mm']:.2f} mm")  # fmt: skip
     return results
 
