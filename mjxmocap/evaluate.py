@@ -56,8 +56,12 @@ COLUMNS = ("mpjpe_mm", "pa_mpjpe_mm", "pck150", "e_s_mm", "sigma_s_mm", "e_fz_mm
            "penetration_mm", "floating_mm", "foot_sliding_mm")  # fmt: skip
 
 
-def bank_clips(models, max_frames: int, seed: int = 0, max_clips: int = 0) -> list[dict]:
-    """Held-out flat-floor clips with synthetic detections: {name, kp2d, conf, camera, gt [T, 24, 3] world}."""
+def bank_clips(models, max_frames: int, seed: int = 0, max_clips: int = 0, names=None) -> list[dict]:
+    """Held-out flat-floor clips with synthetic detections: {name, kp2d, conf, camera, gt [T, 24, 3] world}.
+
+    ``names``: only these clips (held-out names; each clip keeps the
+    observation noise it gets in the full run, which depends on its index).
+    """
     from mjxmocap.body import kinematics as kin
     from mjxmocap.body import rotations as rot
     from mjxmocap.motion.bank import MotionBank
@@ -66,8 +70,19 @@ def bank_clips(models, max_frames: int, seed: int = 0, max_clips: int = 0) -> li
     off, lm = feat.default_offsets(np.asarray(models.spec.shape))
     synth = jax.jit(lambda k, r, q: syn.synthesize(k, r, q, off, lm, models.dn_cfg.obs))
     out = []
-    for i, (m, info) in enumerate(MotionBank.load().clips("heldout", mirror=False)):
+    held = MotionBank.load().clips("heldout", mirror=False)
+    if names:
+        unknown = sorted(set(names) - {info["name"] for _, info in held})
+        if unknown:
+            raise ValueError(f"--clips: {', '.join(unknown)} not among the held-out clips "
+                             f"({', '.join(info['name'] for _, info in held)})")  # fmt: skip
+    for i, (m, info) in enumerate(held):
+        if names and info["name"] not in names:
+            continue
         if abs(info.get("stance_foot_height_mm", 0.0)) > 40.0 or m.num_frames < 16:
+            if names:
+                raise ValueError(f"--clips: {info['name']} is not evaluated (its feet are not on a flat floor "
+                                 f"at z = 0, or it has under 16 frames)")  # fmt: skip
             continue
         T = min(int(m.num_frames), max_frames) if max_frames else int(m.num_frames)
         s = synth(jax.random.fold_in(jax.random.PRNGKey(seed), i), m.root_trans[:T], m.rot6d[:T])
@@ -185,6 +200,7 @@ def main(argv=None) -> int:
     ap.add_argument("--physics-steps", type=int, default=2)
     ap.add_argument("--max-frames", type=int, default=300, help="per clip (0 = whole clips)")
     ap.add_argument("--max-clips", type=int, default=0)
+    ap.add_argument("--clips", default="", help="comma-separated held-out clip names (bank dataset; default all)")
     ap.add_argument("--batch", type=int, default=16, help="clips per compiled call")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--devices", type=int, default=0, help="devices to split the batch over (0 = all)")
@@ -213,7 +229,7 @@ def main(argv=None) -> int:
                 raise ValueError("--dataset h36m needs --h36m-3d, --h36m-2d and --h36m-cameras")
             clips = h36m_clips(a, a.max_frames)
         else:
-            clips = bank_clips(models, a.max_frames, a.seed, a.max_clips)
+            clips = bank_clips(models, a.max_frames, a.seed, a.max_clips, [n for n in a.clips.split(",") if n])
         if not clips:
             raise ValueError("no clips to evaluate")
     except (ValueError, OSError) as e:

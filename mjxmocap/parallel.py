@@ -27,6 +27,7 @@ from __future__ import annotations
 import os
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
@@ -88,12 +89,26 @@ def pad_batch(tree, size: int):
     return jax.tree.map(pad, tree)
 
 
+def _single(mesh: Mesh) -> bool:
+    """One device of the default kind in one process: nothing to split.
+
+    ``put_batch`` / ``put_replicated`` then make plain (uncommitted) arrays and
+    ``shard_batched`` a plain ``jax.jit``: sharding annotations, even trivial
+    ones, change the lowered program, and without them it is the program that
+    unsharded callers (``mjxmocap.infer``, the tests) compile, so the
+    persistent compile cache serves both.
+    """
+    return mesh.devices.size == 1 and jax.process_count() == 1 and mesh.devices.flat[0] == jax.devices()[0]
+
+
 def put_batch(tree, mesh: Mesh):
     """Host arrays (the full batch, the same on every process) -> global arrays split on axis 0.
 
     Axis 0 must be a multiple of the device count (``pad_batch`` +
     ``padded_size``). Each process only transfers its own devices' rows.
     """
+    if _single(mesh):
+        return jax.tree.map(jnp.asarray, tree)
     sh = batch_sharding(mesh)
     d = mesh.devices.size
 
@@ -108,6 +123,8 @@ def put_batch(tree, mesh: Mesh):
 
 def put_replicated(tree, mesh: Mesh):
     """Host arrays -> global arrays with a full copy on every device (weights, keys)."""
+    if _single(mesh):
+        return jax.tree.map(jnp.asarray, tree)
     sh = replicated(mesh)
     return jax.tree.map(lambda a: jax.make_array_from_callback(np.shape(a), sh, lambda idx: np.asarray(a)[idx]), tree)
 
@@ -118,6 +135,8 @@ def shard_batched(fn, mesh: Mesh, batched: tuple[int, ...], num_args: int | None
     The other arguments (weights, PRNG key) are replicated. ``num_args``
     defaults to ``max(batched) + 1``.
     """
+    if _single(mesh):
+        return jax.jit(fn)
     n = max(batched) + 1 if num_args is None else int(num_args)
     ins = tuple(batch_sharding(mesh) if i in batched else replicated(mesh) for i in range(n))
     return jax.jit(fn, in_shardings=ins, out_shardings=batch_sharding(mesh))

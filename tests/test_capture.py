@@ -205,22 +205,31 @@ def test_evaluate_cli_errors(capsys):
     assert "bogus" in capsys.readouterr().err
     assert evaluate.main(["--dataset", "h36m"]) == 2
     assert "--h36m-3d" in capsys.readouterr().err
+    assert evaluate.main(["--clips", "no_such_clip"]) == 2
+    assert "no_such_clip not among the held-out clips" in capsys.readouterr().err
+    assert evaluate.main(["--clips", "cmu_03_03"]) == 2  # held out, but not on the flat floor
+    assert "not on a flat floor" in capsys.readouterr().err
 
 
 @pytest.mark.slow
-def test_evaluate_on_two_bank_clips(tmp_path):
+def test_evaluate_on_two_bank_clips(tmp_path, shipped_capture):
     from mjxmocap import evaluate
 
     out = tmp_path / "eval.json"
-    rc = evaluate.main(["--modes", "vae", "--max-clips", "2", "--max-frames", "60", "--batch", "2",
-                        "--out", str(out)])  # fmt: skip
+    # Two clips of 130 frames (4 windows), one per call: the shapes and config of the
+    # compiled capture of shipped_capture (a fixture here so that it compiles first), so on
+    # one device the persistent compile cache serves this program: the test pays for the
+    # runs, not for another compile.
+    rc = evaluate.main(["--modes", "full", "--clips", "cmubvh_131_03,humanoid3d_long_walk3", "--max-frames", "130",
+                        "--batch", "1", "--out", str(out)])  # fmt: skip
     assert rc == 0
     doc = json.loads(out.read_text())
-    r = doc["modes"]["vae"]
-    assert doc["devices"] >= 1 and len(r["clips"]) == 2
+    r = doc["modes"]["full"]
+    assert doc["devices"] >= 1 and [c["clip"] for c in r["clips"]] == ["cmubvh_131_03", "humanoid3d_long_walk3"]
+    assert all(c["frames"] == 130 for c in r["clips"])
     for tag in ("sim", "kin"):
         o = r["overall"][tag]
         assert all(np.isfinite(o[k]) for k in ("mpjpe_mm", "pa_mpjpe_mm", "e_s_mm"))
-        # a VAE sample of a held-out clip from synthetic detections: within a body size of the truth
+        # a held-out clip captured from synthetic detections: within a body size of the truth
         assert 20.0 < o["pa_mpjpe_mm"] < 250.0
     assert 0.0 <= r["overall"]["sim"]["success_frames"] <= 1.0

@@ -295,17 +295,20 @@ def test_tracked_loss_conditions_on_the_simulated_motion_and_masks_failures(setu
         td.tracked_batch_size(_tiny_cfg(tracked="x.npz", p_tracked=1.0))
 
 
-def test_fine_tuning_with_tracked_windows_from_initial_weights(data, setup, tmp_path):
+def test_fine_tuning_with_tracked_windows_from_initial_weights(data, setup, net, tmp_path):
     from mjxmocap.models import tracked as trk
 
     d, shape = data
-    # a tiny VAE and a tiny denoiser checkpoint to start from
+    # a tiny VAE and a tiny denoiser checkpoint to start from: random non-zero weights, written
+    # as td.train writes its checkpoints (params + config), far from any fresh initialisation
     vpath = str(tmp_path / "vae.msgpack")
-    tv.save_checkpoint(vpath, tv.TrainState(params=setup["vparams"], opt_state=(), step=jnp.zeros((), jnp.int32)),
+    zero = jnp.zeros((), jnp.int32)
+    tv.save_checkpoint(vpath, tv.TrainState(params=setup["vparams"], opt_state=(), step=zero),
                        jax.random.PRNGKey(0), {"config": {"model": setup["vcfg"].to_dict()}})  # fmt: skip
-    base = _tiny_cfg(steps=3, log_every=1, ckpt_every=3)
-    state0, _ = td.train(base, vpath, str(tmp_path / "base"), log=lambda *_: None, data=d, shape=shape)
+    base = _tiny_cfg()
+    state0 = tv.TrainState(params=net["perturbed"], opt_state=(), step=zero)
     init = str(tmp_path / "base" / td.CKPT_NAME)
+    tv.save_checkpoint(init, state0, jax.random.PRNGKey(0), {"config": base.to_dict(), "vae": vpath, "step": 0})
     trk.save(str(tmp_path / "tr.npz"), _tracked_windows(setup))
     cfg = _tiny_cfg(steps=4, log_every=1, ckpt_every=4, tracked=str(tmp_path / "tr.npz"), p_tracked=0.5, init=init)
     logs = []
