@@ -56,26 +56,21 @@ COLUMNS = ("mpjpe_mm", "pa_mpjpe_mm", "pck150", "e_s_mm", "sigma_s_mm", "e_fz_mm
            "penetration_mm", "floating_mm", "foot_sliding_mm")  # fmt: skip
 
 
-def bank_clips(models, max_frames: int, seed: int = 0, max_clips: int = 0, names=None) -> list[dict]:
-    """Held-out flat-floor clips with synthetic detections: {name, kp2d, conf, camera, gt [T, 24, 3] world}.
+def select_bank_clips(names=None) -> list[tuple[int, object, dict]]:
+    """(index, Motion, info) of the held-out clips evaluated: those on the flat floor, or ``names``.
 
-    ``names``: only these clips (held-out names; each clip keeps the
-    observation noise it gets in the full run, which depends on its index).
+    The index fixes a clip's observation noise, so a clip picked by name gets
+    the noise it gets in the full run.
     """
-    from mjxmocap.body import kinematics as kin
-    from mjxmocap.body import rotations as rot
     from mjxmocap.motion.bank import MotionBank
-    from mjxmocap.vision import synthetic as syn
 
-    off, lm = feat.default_offsets(np.asarray(models.spec.shape))
-    synth = jax.jit(lambda k, r, q: syn.synthesize(k, r, q, off, lm, models.dn_cfg.obs))
-    out = []
     held = MotionBank.load().clips("heldout", mirror=False)
     if names:
         unknown = sorted(set(names) - {info["name"] for _, info in held})
         if unknown:
             raise ValueError(f"--clips: {', '.join(unknown)} not among the held-out clips "
                              f"({', '.join(info['name'] for _, info in held)})")  # fmt: skip
+    out = []
     for i, (m, info) in enumerate(held):
         if names and info["name"] not in names:
             continue
@@ -84,6 +79,23 @@ def bank_clips(models, max_frames: int, seed: int = 0, max_clips: int = 0, names
                 raise ValueError(f"--clips: {info['name']} is not evaluated (its feet are not on a flat floor "
                                  f"at z = 0, or it has under 16 frames)")  # fmt: skip
             continue
+        out.append((i, m, info))
+    return out
+
+
+def bank_clips(models, max_frames: int, seed: int = 0, max_clips: int = 0, names=None) -> list[dict]:
+    """Held-out flat-floor clips with synthetic detections: {name, kp2d, conf, camera, gt [T, 24, 3] world}.
+
+    ``names``: only these clips (see ``select_bank_clips``).
+    """
+    from mjxmocap.body import kinematics as kin
+    from mjxmocap.body import rotations as rot
+    from mjxmocap.vision import synthetic as syn
+
+    off, lm = feat.default_offsets(np.asarray(models.spec.shape))
+    synth = jax.jit(lambda k, r, q: syn.synthesize(k, r, q, off, lm, models.dn_cfg.obs))
+    out = []
+    for i, m, info in select_bank_clips(names):
         T = min(int(m.num_frames), max_frames) if max_frames else int(m.num_frames)
         s = synth(jax.random.fold_in(jax.random.PRNGKey(seed), i), m.root_trans[:T], m.rot6d[:T])
         gt, _ = kin.forward_kinematics(rot.rot6d_to_matrix(m.rot6d[:T]), m.root_trans[:T], jnp.asarray(off))
@@ -220,6 +232,9 @@ def main(argv=None) -> int:
         for m in modes:
             if m not in P.MODES:
                 raise ValueError(f"--modes: {m!r} is not one of {P.MODES}")
+        names = [n for n in a.clips.split(",") if n]
+        if names and a.dataset == "bank":
+            select_bank_clips(names)  # bad names fail before the models load
         paths = P.default_model_paths()
         for k in ("vae", "denoiser", "policy"):
             paths[k] = getattr(a, k) or paths[k]
@@ -229,7 +244,7 @@ def main(argv=None) -> int:
                 raise ValueError("--dataset h36m needs --h36m-3d, --h36m-2d and --h36m-cameras")
             clips = h36m_clips(a, a.max_frames)
         else:
-            clips = bank_clips(models, a.max_frames, a.seed, a.max_clips, [n for n in a.clips.split(",") if n])
+            clips = bank_clips(models, a.max_frames, a.seed, a.max_clips, names)
         if not clips:
             raise ValueError("no clips to evaluate")
     except (ValueError, OSError) as e:
