@@ -83,10 +83,10 @@ def select_bank_clips(names=None) -> list[tuple[int, object, dict]]:
     return out
 
 
-def bank_clips(models, max_frames: int, seed: int = 0, max_clips: int = 0, names=None) -> list[dict]:
+def bank_clips(models, max_frames: int, seed: int = 0, max_clips: int = 0, selected=None) -> list[dict]:
     """Held-out flat-floor clips with synthetic detections: {name, kp2d, conf, camera, gt [T, 24, 3] world}.
 
-    ``names``: only these clips (see ``select_bank_clips``).
+    ``selected``: what ``select_bank_clips`` returned (default: all it selects).
     """
     from mjxmocap.body import kinematics as kin
     from mjxmocap.body import rotations as rot
@@ -95,7 +95,7 @@ def bank_clips(models, max_frames: int, seed: int = 0, max_clips: int = 0, names
     off, lm = feat.default_offsets(np.asarray(models.spec.shape))
     synth = jax.jit(lambda k, r, q: syn.synthesize(k, r, q, off, lm, models.dn_cfg.obs))
     out = []
-    for i, m, info in select_bank_clips(names):
+    for i, m, info in select_bank_clips() if selected is None else selected:
         T = min(int(m.num_frames), max_frames) if max_frames else int(m.num_frames)
         s = synth(jax.random.fold_in(jax.random.PRNGKey(seed), i), m.root_trans[:T], m.rot6d[:T])
         gt, _ = kin.forward_kinematics(rot.rot6d_to_matrix(m.rot6d[:T]), m.root_trans[:T], jnp.asarray(off))
@@ -232,9 +232,8 @@ def main(argv=None) -> int:
         for m in modes:
             if m not in P.MODES:
                 raise ValueError(f"--modes: {m!r} is not one of {P.MODES}")
-        names = [n for n in a.clips.split(",") if n]
-        if names and a.dataset == "bank":
-            select_bank_clips(names)  # bad names fail before the models load
+        # the bank's clips are chosen (and bad --clips names fail) before the models load
+        selected = select_bank_clips([n for n in a.clips.split(",") if n]) if a.dataset == "bank" else None
         paths = P.default_model_paths()
         for k in ("vae", "denoiser", "policy"):
             paths[k] = getattr(a, k) or paths[k]
@@ -244,7 +243,7 @@ def main(argv=None) -> int:
                 raise ValueError("--dataset h36m needs --h36m-3d, --h36m-2d and --h36m-cameras")
             clips = h36m_clips(a, a.max_frames)
         else:
-            clips = bank_clips(models, a.max_frames, a.seed, a.max_clips, names)
+            clips = bank_clips(models, a.max_frames, a.seed, a.max_clips, selected)
         if not clips:
             raise ValueError("no clips to evaluate")
     except (ValueError, OSError) as e:
