@@ -31,6 +31,28 @@ def test_summarize_applies_the_half_metre_rule_and_scores_before_the_failure():
     assert [r["frames_before_failure"] for r in rows] == [steps, 6] and o["mean_frames_before_failure"] == 8.5
 
 
+def test_failure_state_splits_the_root_error_along_and_across_the_travel():
+    from experiments import policy_failures as pf
+
+    T = 5
+    ref = np.zeros((T, 24, 3))
+    ref[..., 2] = 1.0
+    ref[:, :, 0] += np.arange(T)[:, None] * 0.04  # walking along +x at 1.2 m/s
+    pos = ref.copy()
+    pos[3] += [-0.2, 0.1, -0.05]  # body 20 cm behind, 10 cm to the side, 5 cm low ...
+    pos[3, 7] += [0.0, 0.0, 0.3]  # ... and one body 30 cm above where it belongs
+    vel = np.zeros((T, 3))
+    vel[:, 0] = 1.2
+    s = pf.failure_state(pos, ref, vel, 3)
+    np.testing.assert_allclose([s["root_along_travel_m"], s["root_across_travel_m"], s["pelvis_height_error_m"]],
+                               [-0.2, 0.1, -0.05], atol=1e-9)  # fmt: skip
+    np.testing.assert_allclose(s["root_xy_m"], np.hypot(0.2, 0.1))
+    np.testing.assert_allclose([s["pose_error_max_m"], s["pose_error_mean_m"]], [0.3, 0.3 / 24])
+    assert s["furthest_body"] == pf.sk.JOINT_NAMES[7] and s["frame"] == 3
+    vel[:] = 0.0  # standing still: no direction of travel
+    assert np.isnan(pf.failure_state(pos, ref, vel, 3)["root_along_travel_m"])
+
+
 def test_cli_runs_pd_baseline_on_heldout_and_rejects_a_missing_policy(tmp_path, capsys):
     out = tmp_path / "eval.json"
     assert ev.main(["--splits", "heldout", "--max-frames", "8", "--pd-only", "--out", str(out)]) == 0
