@@ -20,6 +20,8 @@ def get_config():
     c.network.value_hidden = (512, 512, 256)
     c.ppo.num_timesteps = 50_000_000
     c.ppo.num_envs = 256
+    # As the GPU config (and the shipped policy): see train_policy_gpu.py.
+    c.env.termination_distance = 0.5
     # One 20-step unroll per env per update (5,120 env steps), 2 epochs of
     # 4 minibatches.
     c.ppo.batch_size = 64

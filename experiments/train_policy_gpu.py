@@ -30,9 +30,17 @@ def get_config():
     c.ppo.num_updates_per_batch = 4
     c.ppo.episode_length = 300
     c.ppo.num_evals = 200  # = checkpoints; every 2M steps (about 50 s on an H200)
-    # Fine-tuning a trained policy (GPU rounds 3-4 resumed the CPU-run-4
-    # state at 1e-4: training episodes 15 -> 22 frames over 30.7 M steps).
-    c.ppo.learning_rate = 1e-4
+    # Fine-tuning a trained policy: GPU rounds 3-5 ran at 1e-4 (training
+    # episodes 15 -> 22 frames over 30.7 M steps, then round 5's updates had
+    # a KL of about 0.07 and did not improve held-out clips); the CPU A/B of
+    # 2026-12-17 (shipped policy) ran at 5e-5.
+    c.ppo.learning_rate = 5e-5
+    # End an episode when any body is 0.5 m off, not 0.25 m (the env's
+    # default, PHC's rule): the evaluation fails a clip at a 0.5 m MEAN
+    # distance, and a policy trained at 0.25 m never learnt to recover in
+    # between. The CPU A/B of 2026-12-17 (policy_ab_termination_cpu.json)
+    # preferred 0.5 m; the shipped policy was trained so.
+    c.env.termination_distance = 0.5
     c.ppo.num_eval_envs = 512
     # Measured on the H100: 321 s before the first update, 173 s of it the
     # eval rollout's compile. Report training-episode metrics instead and
