@@ -7,9 +7,10 @@ Every clip of each split (no mirrors, grounded references as the policy was
 trained) is tracked from its first frame with the deterministic policy on
 clean references, as ``mjxmocap.physics.evaluate`` does. At two moments:
 
-- ``term``: the first frame where any body is further than the training
-  termination distance from the reference (``env.termination_distance``,
-  0.25 m: where a training episode would have ended);
+- ``term``: the first frame where any body is further than the policy's
+  training termination distance from the reference (its
+  ``env.termination_distance``: 0.25 m up to the 48.8 M policy, 0.5 m
+  since; where a training episode would have ended);
 - ``fail``: the first frame of the evaluation's failure (mean body distance
   > 0.5 m),
 
