@@ -160,7 +160,7 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
             t_run += dt
         for i, c in enumerate(group):
             T = len(c["kp2d"])
-            o = {k: P.stitch(np.asarray(v[i]), T, S) for k, v in out.items() if k != "loss_2d"}
+            o = {k: P.stitch(np.asarray(v[i]), T, S) for k, v in out.items() if k not in P.PER_WINDOW}
             cam = jax.tree.map(lambda a, i=i: a[i], cams)
             kin_cam, _ = feat.camera_joints(jnp.asarray(o["x_kin"]), off)
             kin_w = np.asarray(camera_to_world(cam, kin_cam))
@@ -210,6 +210,7 @@ def main(argv=None) -> int:
     ap.add_argument("--modes", default="full,no_grad,denoise,vae")
     ap.add_argument("--steps", type=int, default=5)
     ap.add_argument("--physics-steps", type=int, default=2)
+    ap.add_argument("--hypotheses", type=int, default=1, help="captures per window, best kept (cost ~x H)")
     ap.add_argument("--max-frames", type=int, default=300, help="per clip (0 = whole clips)")
     ap.add_argument("--max-clips", type=int, default=0)
     ap.add_argument("--clips", default="", help="comma-separated held-out clip names (bank dataset; default all)")
@@ -229,6 +230,8 @@ def main(argv=None) -> int:
     try:
         mesh = parallel.batch_mesh(a.devices or None)
         modes = a.modes.split(",")
+        if a.hypotheses < 1:
+            raise ValueError(f"--hypotheses must be >= 1, got {a.hypotheses}")
         for m in modes:
             if m not in P.MODES:
                 raise ValueError(f"--modes: {m!r} is not one of {P.MODES}")
@@ -255,6 +258,7 @@ def main(argv=None) -> int:
     for mode in modes:
         cfg = P.default_config().copy_and_resolve_references()
         cfg.mode, cfg.num_steps, cfg.physics_steps = mode, a.steps, a.physics_steps
+        cfg.hypotheses = a.hypotheses
         results[mode] = evaluate_mode(models, params, clips, cfg, a.batch, a.seed, mesh=mesh)
     print(format_table(results))
     out = a.out or os.path.join(REPO, "experiments", "results", f"capture_eval_{a.dataset}.json")
@@ -264,6 +268,7 @@ def main(argv=None) -> int:
            "weights": {k: os.path.relpath(v, REPO) for k, v in models.paths.items()},
            "camera": "true camera (synthetic)" if a.dataset == "bank" else "dataset cameras",
            "helper_forces": "none", "steps": a.steps, "physics_steps": a.physics_steps,
+           "hypotheses": a.hypotheses,
            "modes": results}  # fmt: skip
     os.makedirs(os.path.dirname(out), exist_ok=True)
     with open(out, "w") as f:

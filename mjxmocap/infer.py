@@ -147,6 +147,7 @@ def run(args, log=print) -> dict:
     log(f"  camera: {cam_desc}")
     cfg = P.default_config().copy_and_resolve_references()
     cfg.mode, cfg.num_steps, cfg.physics_steps = args.mode, args.steps, args.physics_steps
+    cfg.hypotheses = args.hypotheses
     W, S = models.window, int(cfg.stride)
     kp2d, conf = np.asarray(det30.kp2d, np.float32), np.asarray(det30.conf, np.float32)
     kpw, cfw = P.window_batch(kp2d, conf, W, S, P.padded_windows(len(kp2d), W, S))
@@ -175,8 +176,8 @@ def run(args, log=print) -> dict:
     with stage("capture (physics-guided diffusion)", timings, log):
         out = jax.block_until_ready(compiled(*inputs))
         log(f"  {P.num_windows(T, W, S)} windows (padded to {kpw.shape[0]}) of {W} frames, mode {cfg.mode}, "
-            f"T = {cfg.num_steps}, s = {cfg.physics_steps}")
-    o = {k: P.stitch(np.asarray(v[0]), T, S) for k, v in out.items() if k != "loss_2d"}
+            f"T = {cfg.num_steps}, s = {cfg.physics_steps}, hypotheses {cfg.hypotheses}")
+    o = {k: P.stitch(np.asarray(v[0]), T, S) for k, v in out.items() if k not in P.PER_WINDOW}
 
     with stage("resample to video fps", timings, log):
         spec = models.spec
@@ -245,6 +246,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--mode", default="full", choices=["full", "no_grad", "denoise", "vae"])
     ap.add_argument("--steps", type=int, default=5, help="reverse-diffusion steps T")
     ap.add_argument("--physics-steps", type=int, default=2, help="steps with physics s (< T)")
+    ap.add_argument("--hypotheses", type=int, default=1,
+                    help="captures per window, the one that tracks and reprojects best is kept (cost ~x H)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--vae", help="VAE weights (default: assets/weights.json)")
     ap.add_argument("--denoiser", help="denoiser weights")
@@ -265,6 +268,8 @@ def main(argv=None) -> int:
     try:
         if args.max_frames is not None and args.max_frames < 1:
             raise InputError("--max-frames must be >= 1")
+        if args.hypotheses < 1:
+            raise InputError(f"--hypotheses must be >= 1, got {args.hypotheses}")
         if not 0 <= args.physics_steps < args.steps:
             raise InputError(f"--physics-steps must be in [0, --steps), got {args.physics_steps} with {args.steps}")
         run(args)

@@ -102,7 +102,7 @@ def test_sharded_capture_matches_one_device(four_devices, shipped_capture):
     hover = P.default_config().contact_height
     for k in one:
         assert one[k].shape == many[k].shape, k
-        if k == "loss_2d":
+        if k in P.PER_WINDOW:
             continue
         a, b = P.stitch(one[k], T, STRIDE), P.stitch(many[k], T, STRIDE)
         if a.dtype == bool:

@@ -35,6 +35,15 @@ continuous simulation; frames [j * stride, (j + 1) * stride) of the output
 come from window j, the rest of each window is context. The first window
 starts on its own reference. Choice: state carried (not blended).
 
+Hypotheses (``config.hypotheses`` = H, static, default 1): each window is
+captured H times at once (H VAE samples and reverse-diffusion chains, H
+MJX humanoids started from the same carried state), and per clip the one
+kept is the hypothesis whose final tracking failed on the fewest frames,
+then, among those, whose simulated landmarks reproject best onto the 2D
+detections (the loss the gradient condition uses). Both criteria read
+only the detections and the simulation, never ground truth; the kept
+hypothesis's physical state is the one carried into the next window.
+
 Ablations (``config.mode``, static): ``full`` (physics + gradient
 condition), ``no_grad`` (physics in the loop, zero gradient condition),
 ``denoise`` (K kinematic steps, then post-hoc tracking), ``vae`` (one VAE
@@ -66,6 +75,8 @@ from mjxmocap.physics import reference as reflib
 from mjxmocap.vision import features as feat
 
 MODES = ("full", "no_grad", "denoise", "vae")
+# outputs with one value per window ([B, NW]); the rest are per frame ([B, NW, W, ...]) and stitch
+PER_WINDOW = ("loss_2d", "hypothesis")
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
@@ -80,6 +91,8 @@ def default_config() -> ml_collections.ConfigDict:
     c.reset_on_fail = True
     c.contact_height = 0.03  # m, sole within this of the floor = contact
     c.min_depth = 0.3  # m, depth floor of the projection
+    # H hypotheses per window, best kept (see module doc); cost grows ~H times.
+    c.hypotheses = 1
     return c.lock()
 
 
@@ -201,6 +214,16 @@ def guided_sample(apply, dparams, key, mu, sigma, feats, physics_fn, *, num_step
 # ---------------------------------------------------------------------------
 # The compiled capture
 # ---------------------------------------------------------------------------
+def select_hypothesis(success: jax.Array, loss: jax.Array) -> jax.Array:
+    """Index [B] of the hypothesis to keep: fewest failed frames, then lowest 2D loss.
+
+    success [B, H, W] bool (tracking held per frame), loss [B, H] (2D
+    reprojection loss of the simulated landmarks). Ties keep the first.
+    """
+    fails = jnp.sum(jnp.logical_not(success), axis=-1)
+    fewest = fails == jnp.min(fails, axis=1, keepdims=True)
+    return jnp.argmin(jnp.where(fewest & jnp.isfinite(loss), loss, jnp.inf), axis=1).astype(jnp.int32)
+
 def make_capture(models: Models, config: ml_collections.ConfigDict | None = None):
     """``capture(params, key, kp2d, conf, camera) -> dict`` (pure; jit it).
 
@@ -210,8 +233,9 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
     Returns arrays with leading [B, NW, W]: ``x_kin`` (final kinematic
     camera-frame motion), ``x_sim`` (the tracked motion, same layout),
     ``qpos``, ``joints`` (simulated, world), ``success``, ``contacts``,
-    ``sole_height`` and ``loss_2d`` [B, NW] (reprojection loss of the
-    simulated landmarks).
+    ``sole_height``, ``loss_2d`` [B, NW] (reprojection loss of the
+    simulated landmarks) and ``hypothesis`` [B, NW] (the index kept, 0
+    when ``config.hypotheses`` is 1).
     """
     c = default_config() if config is None else config
     if c.mode not in MODES:
@@ -230,12 +254,19 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
     K = int(c.num_steps)
     s = 0 if c.mode in ("denoise", "vae") else int(c.physics_steps)
     W = models.window
+    H = int(c.hypotheses)
+    if H < 1:
+        raise ValueError(f"hypotheses must be >= 1, got {H}")
     if not 1 <= S <= W - 2:
         raise ValueError(f"stride must be in [1, window - 2] = [1, {W - 2}], got {S}")
     loss2d = dn._projection_loss_window
 
     def window_step(params, key, kp2d, conf, camera, start):
-        """One window of every clip: [B, W, ...] -> outputs, next start state."""
+        """One window of every clip: [B, W, ...] -> outputs, next start state (H hypotheses each, best kept)."""
+        B0 = kp2d.shape[0]
+        if H > 1:  # clip b's hypotheses are rows b*H .. b*H + H-1
+            rep = lambda a: jnp.repeat(a, H, axis=0)  # noqa: E731
+            kp2d, conf, camera, start = rep(kp2d), rep(conf), jax.tree.map(rep, camera), jax.tree.map(rep, start)
         B = kp2d.shape[0]
         feats = jax.vmap(feat.make_features)(kp2d, conf, camera)
         mu, sigma = encode(params["vae"], feats)
@@ -265,7 +296,12 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
             )  # fmt: skip
         out = {"x_kin": x_kin, "x_sim": x_sim, "qpos": tr.qpos, "joints": tr.body_pos, "success": tr.success,
                "contacts": tr.contacts, "sole_height": tr.sole_height, "loss_2d": loss}  # fmt: skip
-        return out, nxt
+        if H == 1:
+            return {**out, "hypothesis": jnp.zeros((B0,), jnp.int32)}, nxt
+        best = select_hypothesis(tr.success.reshape(B0, H, -1), loss.reshape(B0, H))
+        pick = lambda a: a.reshape(B0, H, *a.shape[1:])[jnp.arange(B0), best]  # noqa: E731
+        # (a NaN loss never wins: select_hypothesis treats it as the worst)
+        return {**jax.tree.map(pick, out), "hypothesis": best}, jax.tree.map(pick, nxt)
 
     def capture(params, key, kp2d, conf, camera: Camera):
         B, NW = kp2d.shape[:2]
