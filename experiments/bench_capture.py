@@ -54,11 +54,12 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--steps", type=int, default=5)
     ap.add_argument("--physics-steps", type=int, default=2)
+    ap.add_argument("--hypotheses", type=int, default=1, help="captures per window, best kept")
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
     models, params = P.load_models(**P.default_model_paths())
     cfg = P.default_config().copy_and_resolve_references()
-    cfg.num_steps, cfg.physics_steps = a.steps, a.physics_steps
+    cfg.num_steps, cfg.physics_steps, cfg.hypotheses = a.steps, a.physics_steps, a.hypotheses
     T = int(round(a.clip_seconds * 30))
     kw, cw, camera = synthetic_windows(models, T, int(cfg.stride))
     rows = []
@@ -94,6 +95,7 @@ def _writer(a, argv, models, T):
             "command": " ".join(["python -m experiments.bench_capture", *(argv if argv is not None else sys.argv[1:])]),
             "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(), "host": platform.node(),
             "cpus": os.cpu_count(), "clip_frames": T, "num_steps": a.steps, "physics_steps": a.physics_steps,
+            "hypotheses": a.hypotheses,
             "weights": {k: os.path.relpath(v, P.REPO) for k, v in models.paths.items()}, "rows": rows,
             "clip_10s_after_compile_s": next((r["run_s"] for r in rows if r["batch"] == 1), None),
             "clip_10s_compile_s": next((r["compile_s"] for r in rows if r["batch"] == 1), None),
