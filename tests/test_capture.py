@@ -237,6 +237,8 @@ def test_infer_cli_errors(tmp_path, capsys):
     assert infer.main(["--video", DEMO, "--calib", str(bad), "--out", str(tmp_path), "--max-frames", "1"]) in (2, 3)
     assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--physics-steps", "5"]) == 2
     assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--person-box", "1,2,3"]) == 2
+    assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--hypotheses", "0"]) == 2
+    assert "--hypotheses" in capsys.readouterr().err
 
 
 # -- the batch evaluation (motion-bank held-out clips, synthetic detections) ---------------
@@ -251,6 +253,8 @@ def test_evaluate_cli_errors(capsys):
     assert "no_such_clip not among the held-out clips" in capsys.readouterr().err
     assert evaluate.main(["--clips", "cmu_03_03"]) == 2  # held out, but not on the flat floor
     assert "not on a flat floor" in capsys.readouterr().err
+    assert evaluate.main(["--hypotheses", "0"]) == 2
+    assert "--hypotheses" in capsys.readouterr().err
 
 
 @pytest.mark.slow
