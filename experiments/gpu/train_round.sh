@@ -4,6 +4,8 @@
 # resuming from what the previous round brought back (carried in gpu_in/).
 #   bash experiments/gpu/train_round.sh SECONDS   (writes everything to $OUT)
 # gpu_in/ may hold: policy/policy_latest.{msgpack,json}, vae/, denoiser/, jc.tgz
+# Carry [".whl", "gpu_in"]; the carry limit is 64 MiB with the tracked files, so leave
+# pyopengl out of .whl (training renders nothing; mujoco imports GL inside try/except).
 # TRAIN_ARGS is appended to the policy trainer (e.g. "--set ppo.num_evals=200").
 # LIFT=0 skips the lifting trainers (the policy gets the whole GPU: 31 k env
 # steps/s on an H200 alone, 23 k on an H100 with them beside it).
