@@ -6,7 +6,7 @@ STAMP = $(VENV)/.installed
 export XLA_FLAGS ?= --xla_cpu_enable_concurrency_optimized_scheduler=false
 export MUJOCO_GL ?= egl
 
-.PHONY: install test lint bank
+.PHONY: install test test-all lint bank
 
 # A fresh machine needs nothing but Python 3.11+: every target that runs
 # code installs the virtual environment first.
@@ -24,6 +24,10 @@ install: $(STAMP)
 # persistent compile cache (tests/conftest.py). TEST_WORKERS=0: one process.
 TEST_WORKERS ?= 2
 test: $(STAMP)
+	$(PY) -m pytest tests -n $(TEST_WORKERS) --dist loadfile -m "not expensive"
+
+# everything, also the tests marked expensive (extra capture compiles: ~5 min more on 2 cores)
+test-all: $(STAMP)
 	$(PY) -m pytest tests -n $(TEST_WORKERS) --dist loadfile
 
 lint: $(STAMP)

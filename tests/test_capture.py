@@ -171,6 +171,28 @@ def test_select_hypothesis_prefers_fewest_failures_then_lowest_loss():
     np.testing.assert_array_equal(np.asarray(best), [2, 1, 2])
 
 
+def test_keep_hypotheses_takes_every_leaf_from_the_kept_row():
+    # 2 clips x 3 hypotheses; each leaf's rows are tagged with their row index
+    H, W = 3, 4
+    ok = np.ones((2 * H, W), bool)
+    ok[0, 1] = ok[1, 2] = False  # clip 0: hypothesis 2 alone never fails
+    loss = np.array([0.1, 0.2, 0.9, 0.5, 0.3, 0.4], np.float32)  # clip 1: all hold, hypothesis 1 fits best
+    rows = np.arange(2 * H, dtype=np.float32)
+    tree = {"joints": np.broadcast_to(rows[:, None, None, None], (2 * H, W, 24, 3)),
+            "state": (rows[:, None] * np.ones((1, 7), np.float32), rows.astype(np.int32))}  # fmt: skip
+    kept, best = P.keep_hypotheses(jax.tree.map(jnp.asarray, tree), jnp.asarray(ok), jnp.asarray(loss), H)
+    np.testing.assert_array_equal(np.asarray(best), [2, 1])
+    want = np.array([0 * H + 2, 1 * H + 1])
+    np.testing.assert_array_equal(np.asarray(kept["joints"])[:, 0, 0, 0], want)
+    assert kept["joints"].shape == (2, W, 24, 3) and kept["state"][0].shape == (2, 7)
+    np.testing.assert_array_equal(np.asarray(kept["state"][0])[:, 3], want)
+    np.testing.assert_array_equal(np.asarray(kept["state"][1]), want)
+    # one hypothesis: the rows themselves
+    kept1, best1 = P.keep_hypotheses(jnp.asarray(rows), jnp.asarray(ok), jnp.asarray(loss), 1)
+    np.testing.assert_array_equal(np.asarray(kept1), rows)
+    np.testing.assert_array_equal(np.asarray(best1), np.zeros(2 * H))
+
+
 # -- the CLI end to end on a few seconds of the bundled clip ----------------------------
 @pytest.mark.slow
 def test_infer_cli_on_the_demo_clip(tmp_path):
@@ -190,6 +212,8 @@ def test_infer_cli_on_the_demo_clip(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert 0.0 <= summary["success_rate"] <= 1.0
     assert set(summary["timings_s"]) >= {"detect 2D", "compile capture", "capture (physics-guided diffusion)"}
+    cap = summary["capture"]
+    assert cap["hypotheses"] == 1 and cap["kept_hypothesis"] == [0] * cap["windows"]
     # feet near the floor: the lowest foot joint over the clip is within 15 cm of z = 0
     feet = mot["joints"][:, [7, 8, 10, 11], 2]
     assert -0.05 < np.median(feet.min(-1)) < 0.15

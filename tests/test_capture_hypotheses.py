@@ -1,7 +1,9 @@
 """Several hypotheses per window in the compiled capture (config.hypotheses).
 
-Its own file so that pytest-xdist (--dist loadfile) can run its two capture
-compiles on the other worker than test_capture.py's.
+Two capture compiles (~5 min on the 2-core CPU), so it is marked ``expensive``:
+``make test`` leaves it out, ``make test-all`` runs it. What ``make test`` keeps:
+``keep_hypotheses`` / ``select_hypothesis`` on hand-made rows (test_capture.py).
+(Measured: the CLI test with ``--hypotheses 2`` took 317 s instead of ~150 s.)
 """
 
 import jax
@@ -12,7 +14,7 @@ import pytest
 from mjxmocap.capture import pipeline as P
 
 
-@pytest.mark.slow
+@pytest.mark.expensive
 def test_hypotheses_keep_the_best_of_identical_draws(shipped):
     # One window of the case with H = 2 hypotheses draws the same random numbers as
     # the same window given twice as a batch of two clips with H = 1 (rows b*H + h),

@@ -224,6 +224,20 @@ def select_hypothesis(success: jax.Array, loss: jax.Array) -> jax.Array:
     fewest = fails == jnp.min(fails, axis=1, keepdims=True)
     return jnp.argmin(jnp.where(fewest & jnp.isfinite(loss), loss, jnp.inf), axis=1).astype(jnp.int32)
 
+def keep_hypotheses(tree, success: jax.Array, loss: jax.Array, hypotheses: int):
+    """(tree of the kept rows, index [B]): per clip, its hypothesis that ``select_hypothesis`` keeps.
+
+    Every leaf of ``tree`` has B * H leading rows, clip b's hypotheses in
+    rows b*H .. b*H + H-1; success [B * H, W], loss [B * H]. Each leaf keeps
+    row b*H + best[b] (a NaN loss never wins).
+    """
+    H = int(hypotheses)
+    B = success.shape[0] // H
+    best = select_hypothesis(success.reshape(B, H, -1), loss.reshape(B, H))
+    pick = lambda a: a.reshape(B, H, *a.shape[1:])[jnp.arange(B), best]  # noqa: E731
+    return jax.tree.map(pick, tree), best
+
+
 def make_capture(models: Models, config: ml_collections.ConfigDict | None = None):
     """``capture(params, key, kp2d, conf, camera) -> dict`` (pure; jit it).
 
@@ -298,10 +312,8 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
                "contacts": tr.contacts, "sole_height": tr.sole_height, "loss_2d": loss}  # fmt: skip
         if H == 1:
             return {**out, "hypothesis": jnp.zeros((B0,), jnp.int32)}, nxt
-        best = select_hypothesis(tr.success.reshape(B0, H, -1), loss.reshape(B0, H))
-        pick = lambda a: a.reshape(B0, H, *a.shape[1:])[jnp.arange(B0), best]  # noqa: E731
-        # (a NaN loss never wins: select_hypothesis treats it as the worst)
-        return {**jax.tree.map(pick, out), "hypothesis": best}, jax.tree.map(pick, nxt)
+        (out, nxt), best = keep_hypotheses((out, nxt), tr.success, loss, H)
+        return {**out, "hypothesis": best}, nxt
 
     def capture(params, key, kp2d, conf, camera: Camera):
         B, NW = kp2d.shape[:2]

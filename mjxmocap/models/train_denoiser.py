@@ -303,7 +303,7 @@ def load_denoiser(path: str) -> tuple[ml_collections.ConfigDict, dict, str]:
                 cfg[group][k] = tuple(v) if isinstance(v, list) else v
     with open(path, "rb") as f:
         blob = serialization.msgpack_restore(f.read())
-    template = dn.make_denoiser(cfg.model)[0](jax.random.PRNGKey(0))
+    template = jax.eval_shape(dn.make_denoiser(cfg.model)[0], jax.random.PRNGKey(0))  # shapes: every leaf is loaded
     params = tv.tv_float32(serialization.from_state_dict(template, blob["state"]["params"]))
     return cfg, params, meta.get("vae", "")
 

@@ -272,7 +272,7 @@ def load_params(path: str, model_config: ml_collections.ConfigDict):
     """VAE params from a training checkpoint (for the denoiser and the capture pipeline)."""
     with open(path, "rb") as f:
         blob = serialization.msgpack_restore(f.read())
-    template = vaelib.make_vae(model_config)[0](jax.random.PRNGKey(0))
+    template = jax.eval_shape(vaelib.make_vae(model_config)[0], jax.random.PRNGKey(0))  # shapes: every leaf is loaded
     # Shipped weights may be float16 (experiments/gpu/export_params.py): compute in float32.
     return tv_float32(serialization.from_state_dict(template, blob["state"]["params"]))
 

@@ -316,7 +316,9 @@ class TrackingEnv(brax_base.Env):
         return jnp.concatenate(parts).astype(jnp.float32)
 
     def _observe_dummy(self) -> int:
-        d = jax.eval_shape(lambda: mjx.forward(self._mx, mjx.make_data(self._mx)))
+        # shapes only: make_data allocates every field forward fills (tracing mjx.forward
+        # here cost ~15 s of Python per env on a CPU, for the same shapes)
+        d = jax.eval_shape(lambda: mjx.make_data(self._mx))
         info = {"frame": jnp.zeros((), jnp.int32), "clip": jnp.zeros((), jnp.int32),
                 "noise_key": jax.random.PRNGKey(0), "noise_params": noise_lib.clean_params()}  # fmt: skip
         out = jax.eval_shape(lambda dd: self._observe(dd, info), d)

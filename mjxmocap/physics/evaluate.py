@@ -53,7 +53,7 @@ def load_policy(path: str):
     if "ground_feet" not in meta["config"].get("data", {}):
         cfg.data.ground_feet = False  # trained before references were grounded: as it was trained
     obs, act = int(meta["obs_size"]), int(meta["action_size"])
-    params = trainlib.load_params(path, trainlib.params_template(cfg, obs, act))
+    params = trainlib.load_params(path, trainlib.params_template(cfg, obs, act, abstract=True))
     return cfg, params, obs, act, meta
 
 

@@ -232,11 +232,14 @@ def save_params(path: str, params, meta: dict) -> None:
 
 
 def load_params(path: str, template):
-    """(normaliser, policy, value) params; a policy-only export (no "2") keeps the template's value net."""
+    """(normaliser, policy, value) params; a policy-only export (no "2") keeps the template's value net
+    (zeros if the template is abstract: ``params_template(..., abstract=True)``)."""
     with open(path, "rb") as f:
         state = serialization.msgpack_restore(f.read())
     if "2" not in state:
-        state = {**state, "2": serialization.to_state_dict(template[2])}
+        value = jax.tree.map(lambda a: np.zeros(a.shape, a.dtype) if isinstance(a, jax.ShapeDtypeStruct) else a,
+                             template[2])  # fmt: skip
+        state = {**state, "2": serialization.to_state_dict(value)}
     params = serialization.from_state_dict(template, state)
     return jax.tree.map(lambda a: np.asarray(a, np.float32) if np.asarray(a).dtype == np.float16 else a, params)
 
@@ -266,11 +269,20 @@ def export_policy(src: str, dst: str, extra_meta: dict | None = None, with_value
         json.dump(meta, f, indent=2, default=str)
 
 
-def params_template(cfg: ConfigDict, obs_size: int, action_size: int):
+def params_template(cfg: ConfigDict, obs_size: int, action_size: int, abstract: bool = False):
+    """(normaliser, policy, value) at their initial values; ``abstract``: shapes only.
+
+    An abstract template (``jax.ShapeDtypeStruct`` leaves) is enough to load a
+    checkpoint for evaluation and skips the networks' eager initialisation
+    (about 9 s on a CPU); ``load_params`` gives its value net zeros if the
+    file has none.
+    """
     nets = make_networks(cfg, obs_size, action_size)
     key = jax.random.PRNGKey(0)
     spec = jax.ShapeDtypeStruct((obs_size,), jnp.float32)
     norm = running_statistics.init_state(spec)
+    if abstract:
+        return (norm, jax.eval_shape(nets.policy_network.init, key), jax.eval_shape(nets.value_network.init, key))
     return (norm, nets.policy_network.init(key), nets.value_network.init(key))
 
 
