@@ -169,6 +169,18 @@ def test_env_jit_shapes_no_nan_no_retrace_and_pd_stands(standing_env):
     assert float(s.metrics["slide"]) < 1e-3 and float(s.metrics["sink"]) == 0.0
 
 
+def test_layout_reference_has_a_real_references_layout(standing_env):
+    # the capture's tracker sizes its env on layout_reference and swaps in its own reference
+    env = standing_env
+    lay = reflib.layout_reference(env.spec, 4, env.cfg.control_hz)
+    for name in ("qpos", "qvel", "body_pos", "body_rot", "body_vel", "body_angvel", "clip_of_frame"):
+        a, b = getattr(lay, name), getattr(env.ref, name)
+        assert a.shape == (4, *b.shape[1:]) and a.dtype == b.dtype, name
+    assert lay.clip_start.dtype == env.ref.clip_start.dtype and int(lay.clip_len[0]) == 4
+    assert lay.fps == env.ref.fps
+    assert envlib.TrackingEnv(lay, env.cfg, env.spec).observation_size == env.observation_size
+
+
 def test_reset_state_equals_mujoco_forward(standing_env):
     """data_at (skeleton FK, no mjx.forward) gives the body poses and the
     observation that MuJoCo's mj_forward gives, on a bent, turned, moving pose.

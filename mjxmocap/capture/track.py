@@ -73,7 +73,7 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
     ecfg.noise.enabled = False
     ecfg.init_hinge_noise = 0.0
     ecfg.physics = "mjx"  # the capture is one XLA program (a policy may have trained on MuJoCo C)
-    dummy = reflib.build_reference(spec, [reflib.standing_clip(4, spec.shape)], fps=ecfg.control_hz)
+    dummy = reflib.layout_reference(spec, 4, fps=ecfg.control_hz)  # sizes the env; track() swaps in its own
     base_env = envlib.TrackingEnv(dummy, ecfg, spec)
     if base_env.observation_size != obs_size:
         raise ValueError(f"policy expects {obs_size} observations, the env gives {base_env.observation_size}")

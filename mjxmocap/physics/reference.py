@@ -167,6 +167,25 @@ def reference_from_motion(spec: hu.HumanoidSpec, rotmats: jax.Array, root_trans:
     )  # fmt: skip
 
 
+def layout_reference(spec: hu.HumanoidSpec, num_frames: int = 4, fps: float = 30.0) -> Reference:
+    """A one-clip reference of the right layout whose values mean nothing (zeros, identity rotations).
+
+    For sizing an env whose reference is swapped in later (the capture's
+    tracker): it costs no JAX work, where ``build_reference`` of even a
+    short clip runs its conversions op by op (about 8-13 s on a CPU).
+    """
+    n, nb = int(num_frames), sk.NUM_JOINTS
+    qpos = np.zeros((n, spec.model.nq), np.float32)
+    qpos[:, 3] = 1.0  # identity root quaternion
+    eye = np.broadcast_to(np.eye(3, dtype=np.float32), (n, nb, 3, 3))
+    z3 = np.zeros((n, nb, 3), np.float32)
+    return Reference(qpos=jnp.asarray(qpos), qvel=jnp.zeros((n, spec.model.nv), jnp.float32),
+                     body_pos=jnp.asarray(z3), body_rot=jnp.asarray(eye), body_vel=jnp.asarray(z3),
+                     body_angvel=jnp.asarray(z3), clip_start=jnp.zeros((1,), jnp.int32),
+                     clip_len=jnp.full((1,), n, jnp.int32), clip_of_frame=jnp.zeros((n,), jnp.int32),
+                     fps=float(fps))  # fmt: skip
+
+
 def standing_clip(num_frames: int = 90, shape=sk.DEFAULT_SHAPE):
     """A still, standing reference in the rest pose (tests, sanity checks)."""
     root = np.tile(sk.rest_positions(shape)[0], (num_frames, 1))
