@@ -31,11 +31,11 @@ def shipped():
 
 @pytest.fixture(scope="session")
 def shipped_capture(shipped):
-    """The compiled capture of capture_case on one device, called with keys 0, 1 and 0 again.
+    """The compiled capture of capture_case on one device, called with key 0.
 
-    Returns {"out", "out2", "again", "compiles", "inputs"}; ``again`` is a third
-    call with key 0 (reproducibility); ``compiles`` counts the programs the
-    jitted function built over the calls (1 = no retrace).
+    Returns {"out", "cap", "args", "inputs"}: ``cap`` is the jitted capture and
+    ``args`` its batched inputs, for a test that calls it again (another key,
+    a retrace check); test_parallel needs only ``out``.
     """
     from capture_case import batched, capture_case
 
@@ -46,7 +46,4 @@ def shipped_capture(shipped):
     cap = jax.jit(P.make_capture(models))
     args = batched(kw, cw, cam)
     out = jax.block_until_ready(cap(params, jax.random.PRNGKey(0), *args))
-    out2 = jax.block_until_ready(cap(params, jax.random.PRNGKey(1), *args))
-    again = jax.block_until_ready(cap(params, jax.random.PRNGKey(0), *args))
-    return {"out": jax.tree.map(jax.numpy.asarray, out), "out2": out2, "again": again, "compiles": cap._cache_size(),
-            "inputs": (kw, cw, cam)}  # fmt: skip
+    return {"out": jax.tree.map(jax.numpy.asarray, out), "cap": cap, "args": args, "inputs": (kw, cw, cam)}

@@ -135,10 +135,13 @@ def test_guided_sample_without_gradient_feeds_zeros():
 @pytest.mark.slow
 def test_compiled_capture_runs_and_does_not_retrace(shipped, shipped_capture):
     # conftest.shipped_capture: capture_case (70 frames of a held-out clip, synthetic
-    # detections) through jit(make_capture), called with two keys
-    models, _ = shipped
-    out, out2 = shipped_capture["out"], shipped_capture["out2"]
-    assert shipped_capture["compiles"] == 1, "the second call compiled again"
+    # detections) through jit(make_capture), called with key 0 there, key 1 and key 0 again here
+    models, params = shipped
+    cap, args = shipped_capture["cap"], shipped_capture["args"]
+    out = shipped_capture["out"]
+    out2 = jax.block_until_ready(cap(params, jax.random.PRNGKey(1), *args))
+    again = jax.block_until_ready(cap(params, jax.random.PRNGKey(0), *args))
+    assert cap._cache_size() == 1, "a later call compiled again"
     T, S = 70, 32
     NW = P.padded_windows(T, models.window, S)
     assert out["qpos"].shape == (1, NW, models.window, models.spec.model.nq)
@@ -148,7 +151,7 @@ def test_compiled_capture_runs_and_does_not_retrace(shipped, shipped_capture):
     # the same key gives the same capture, bit for bit (the simulation is chaotic: a rounding
     # difference grows to tracking failures in other frames, so "close" would hide a race)
     for k, v in out.items():
-        np.testing.assert_array_equal(np.asarray(v), np.asarray(shipped_capture["again"][k]), err_msg=k)
+        np.testing.assert_array_equal(np.asarray(v), np.asarray(again[k]), err_msg=k)
     # the simulated humanoid stays on the floor: soles neither deep under it nor high above on average
     # (a start on the estimate may begin in the floor: contact pushes it out within a few frames)
     sole = P.stitch(np.asarray(out["sole_height"][0]), T, S)[3:]
