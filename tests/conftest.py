@@ -33,7 +33,7 @@ def shipped():
 def shipped_capture(shipped):
     """The compiled capture of capture_case on one device, called with key 0.
 
-    Returns {"out", "cap", "args", "inputs"}: ``cap`` is the jitted capture and
+    Returns {"out", "cap", "args"}: ``cap`` is the jitted capture and
     ``args`` its batched inputs, for a test that calls it again (another key,
     a retrace check); test_parallel needs only ``out``.
     """
@@ -46,4 +46,4 @@ def shipped_capture(shipped):
     cap = jax.jit(P.make_capture(models))
     args = batched(kw, cw, cam)
     out = jax.block_until_ready(cap(params, jax.random.PRNGKey(0), *args))
-    return {"out": jax.tree.map(jax.numpy.asarray, out), "cap": cap, "args": args, "inputs": (kw, cw, cam)}
+    return {"out": jax.tree.map(jax.numpy.asarray, out), "cap": cap, "args": args}

@@ -31,15 +31,14 @@ def test_hypotheses_keep_the_best_of_identical_draws(shipped):
     two = jax.jit(P.make_capture(models, cfg))
     cfg.hypotheses = 2
     hyp = jax.jit(P.make_capture(models, cfg))
-    for seed in (0,):
-        key = jax.random.PRNGKey(seed)
-        a = two(params, key, jnp.stack([kw, kw]), jnp.stack([cw, cw]), cam2)
-        b = hyp(params, key, kw[None], cw[None], cam1)
-        assert float(jnp.abs(a["x_kin"][0] - a["x_kin"][1]).max()) > 1e-3  # the two draws differ
-        best = int(P.select_hypothesis(a["success"][:, 0][None], a["loss_2d"][:, 0][None])[0])
-        assert int(b["hypothesis"][0, 0]) == best
-        for k, v in b.items():
-            if k != "hypothesis":
-                np.testing.assert_array_equal(np.asarray(v[0]), np.asarray(a[k][best]), err_msg=k)
-        assert float(b["loss_2d"][0, 0]) <= float(a["loss_2d"][:, 0].max())
+    key = jax.random.PRNGKey(0)
+    a = two(params, key, jnp.stack([kw, kw]), jnp.stack([cw, cw]), cam2)
+    b = hyp(params, key, kw[None], cw[None], cam1)
+    assert float(jnp.abs(a["x_kin"][0] - a["x_kin"][1]).max()) > 1e-3  # the two draws differ
+    best = int(P.select_hypothesis(a["success"][:, 0][None], a["loss_2d"][:, 0][None])[0])
+    assert int(b["hypothesis"][0, 0]) == best
+    for k, v in b.items():
+        if k != "hypothesis":
+            np.testing.assert_array_equal(np.asarray(v[0]), np.asarray(a[k][best]), err_msg=k)
+    assert float(b["loss_2d"][0, 0]) <= float(a["loss_2d"][:, 0].max())
     assert hyp._cache_size() == 1

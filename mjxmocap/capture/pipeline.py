@@ -224,6 +224,7 @@ def select_hypothesis(success: jax.Array, loss: jax.Array) -> jax.Array:
     fewest = fails == jnp.min(fails, axis=1, keepdims=True)
     return jnp.argmin(jnp.where(fewest & jnp.isfinite(loss), loss, jnp.inf), axis=1).astype(jnp.int32)
 
+
 def keep_hypotheses(tree, success: jax.Array, loss: jax.Array, hypotheses: int):
     """(tree of the kept rows, index [B]): per clip, its hypothesis that ``select_hypothesis`` keeps.
 
