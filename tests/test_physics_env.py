@@ -101,6 +101,83 @@ def test_ground_feet_lifts_sunk_frames_only_and_the_jitted_reference_agrees():
             np.testing.assert_allclose(getattr(jit_ref, k), getattr(want, k), atol=2e-4, err_msg=k)
 
 
+def test_unsupported_runs_flag_only_stretches_longer_than_a_flight():
+    low = np.zeros(120)
+    low[10:20] = 0.3  # a 10-frame jump: physics
+    low[40:70] = 0.3  # 30 frames off the floor: hanging from something
+    low[90:100] = 0.04  # under the support height: on the floor
+    bad = reflib.unsupported_runs(low, 0.05, 21)
+    assert np.flatnonzero(bad).tolist() == list(range(40, 70))
+    low[40:62] = 0.3  # 22 frames: one more than allowed ...
+    low[62:70] = 0.0
+    assert np.flatnonzero(reflib.unsupported_runs(low, 0.05, 21)).tolist() == list(range(40, 62))
+    assert not reflib.unsupported_runs(low, 0.05, 22).any()  # ... and exactly the allowance passes
+
+
+def test_trackable_segments_keep_long_runs_away_from_bad_frames():
+    bad = np.zeros(300, bool)
+    bad[100:130] = True
+    assert reflib.trackable_segments(bad, 15, 45) == [(0, 85), (145, 300)]
+    bad[200] = True  # leaves 145..185 (40 frames, dropped) and 216..300
+    assert reflib.trackable_segments(bad, 15, 45) == [(0, 85), (216, 300)]
+    assert reflib.trackable_segments(np.zeros(50, bool), 15, 45) == [(0, 50)]
+    assert reflib.trackable_segments(np.ones(50, bool), 15, 1) == []
+
+
+def test_lowest_support_reads_the_floor_and_the_air():
+    spec = hu.build(hu.default_config())
+    root, rm = reflib.standing_clip(4)
+    ref = reflib.build_reference(spec, [(root, rm)], ground_feet=True)
+    pos, grot = np.array(ref.body_pos), np.array(ref.body_rot)
+    np.testing.assert_allclose(reflib.lowest_support(spec, pos, grot), 0.0, atol=1e-5)  # soles on the floor
+    pos[2:, :, 2] += 0.3
+    np.testing.assert_allclose(reflib.lowest_support(spec, pos, grot)[2:], 0.3, atol=1e-5)
+    # soles in the air, the pelvis near the floor (lying, sitting): its centre less the body radius
+    flat = pos[:1].copy()
+    flat[..., 2] = 1.0
+    flat[0, 0, 2] = 0.08
+    assert abs(reflib.lowest_support(spec, flat, grot[:1])[0] - (0.08 - reflib.BODY_RADIUS)) < 1e-6
+
+
+def test_training_clips_are_cut_where_a_playground_holds_the_body():
+    from mjxmocap.physics import train
+
+    cfg = train.default_config().copy_and_resolve_references()
+    cfg.data.include = ("cmu_01_03", "humanoid3d_walk")
+    clips, infos = train.load_clips(cfg)
+    whole_cfg = cfg.copy_and_resolve_references()
+    whole_cfg.data.max_unsupported_s = 0.0
+    whole, whole_infos = train.load_clips(whole_cfg)
+    assert [i["name"] for i in whole_infos] == ["cmu_01_03", "cmu_01_03@mirrored", "humanoid3d_walk",
+                                                "humanoid3d_walk@mirrored"]  # fmt: skip
+    # the walk is on the floor throughout: whole, and the same frames either way
+    walk = [k for k, i in enumerate(infos) if i["name"].startswith("humanoid3d_walk")]
+    assert [infos[k]["name"] for k in walk] == ["humanoid3d_walk", "humanoid3d_walk@mirrored"]
+    np.testing.assert_array_equal(clips[walk[0]][0], whole[2][0])
+    # CMU 01_03 climbs and hangs on a playground structure: cut into segments, named by their
+    # frames; each segment is the clip's frames, mirrored copies beside them
+    segs = [i for i in infos if i["name"].startswith("cmu_01_03") and not i["mirrored"]]
+    assert len(segs) >= 2 and all(i["name"] == f"cmu_01_03[{a}:{b}]" for i in segs for a, b in [i["segment"]])
+    n = len(whole[0][0])
+    spec = hu.build(cfg.env.humanoid)
+    full = reflib.build_reference(spec, [whole[0]])
+    low = reflib.lowest_support(spec, full.body_pos, full.body_rot)
+    bad = reflib.unsupported_runs(low, cfg.data.support_height_m, 21)
+    assert 0.2 < bad.mean() < 0.6, bad.mean()  # measured: 38 % of the take hangs or stands on the structure
+    kept = np.zeros(n, bool)
+    for i in segs:
+        a, b = i["segment"]
+        assert b - a >= cfg.data.min_segment_frames
+        k = infos.index(i)
+        np.testing.assert_array_equal(clips[k][0], whole[0][0][a:b])
+        assert infos[k + 1]["name"] == i["name"] + "@mirrored" and len(clips[k + 1][0]) == b - a
+        kept[a:b] = True
+    margin = int(round(cfg.data.unsupported_margin_s * cfg.env.control_hz))
+    for t in np.flatnonzero(kept):  # no kept frame within the margin of an unsupported one
+        assert not bad[max(0, t - margin) : t + margin + 1].any(), t
+    assert kept.mean() > 0.3
+
+
 def test_noise_is_deterministic_and_scaled():
     cfg = noise_lib.default_noise_config().copy_and_resolve_references()
     cfg.clean_prob = 0.0

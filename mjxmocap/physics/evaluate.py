@@ -52,6 +52,8 @@ def load_policy(path: str):
     _merge(cfg, meta["config"])
     if "ground_feet" not in meta["config"].get("data", {}):
         cfg.data.ground_feet = False  # trained before references were grounded: as it was trained
+    if "max_unsupported_s" not in meta["config"].get("data", {}):
+        cfg.data.max_unsupported_s = 0.0  # trained on whole clips: judged on them, as before
     obs, act = int(meta["obs_size"]), int(meta["action_size"])
     params = trainlib.load_params(path, trainlib.params_template(cfg, obs, act, abstract=True))
     return cfg, params, obs, act, meta
@@ -178,7 +180,7 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
         dcfg.data.split = split
         dcfg.data.mirror = False
         dcfg.data.max_clips = 0
-        clips, infos = trainlib.load_clips(dcfg)
+        clips, infos = trainlib.load_clips(dcfg, spec)
         if max_frames:
             clips = [(r[:max_frames], m[:max_frames]) for r, m in clips]
         ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz, ground_feet=dcfg.data.ground_feet)

@@ -125,6 +125,72 @@ def lowest_sole(spec: hu.HumanoidSpec, body_pos, body_rot) -> np.ndarray:
     return np.asarray(_lowest_sole_jnp(spec, body_pos, body_rot))
 
 
+# A joint centre this far above the floor can still rest on it (the body's
+# own thickness: hands, knees, the back in a roll) (m).
+BODY_RADIUS = 0.05
+
+
+def lowest_support(spec: hu.HumanoidSpec, body_pos, body_rot) -> np.ndarray:
+    """Per frame [T], how high the body's lowest point is above the floor (m).
+
+    The lower of the lowest sole box and the lowest joint centre other than
+    the feet' less ``BODY_RADIUS``: about zero while anything rests on the
+    floor, positive while the whole body is off it (a jump's flight, or
+    hanging from / standing on something the floor does not have).
+    """
+    sole = lowest_sole(spec, body_pos, body_rot)
+    rest = np.setdiff1d(np.arange(sk.NUM_JOINTS), np.asarray(sk.FOOT_JOINTS))
+    return np.minimum(sole, np.asarray(body_pos)[:, rest, 2].min(-1) - BODY_RADIUS)
+
+
+def unsupported_runs(low: np.ndarray, height: float, max_frames: int) -> np.ndarray:
+    """Frames [T] (bool) inside a run of MORE than ``max_frames`` frames with ``low > height``.
+
+    A run no longer than a jump's flight is physics; a longer one needs a
+    support the simulated world lacks (a bar to hang from, a box to stand on).
+    """
+    air = np.asarray(low) > height
+    out = np.zeros_like(air)
+    t, n = 0, len(air)
+    while t < n:
+        if not air[t]:
+            t += 1
+            continue
+        e = t
+        while e < n and air[e]:
+            e += 1
+        if e - t > max_frames:
+            out[t:e] = True
+        t = e
+    return out
+
+
+def trackable_segments(bad: np.ndarray, margin: int, min_len: int) -> list[tuple[int, int]]:
+    """[(start, stop)] of the runs of frames at least ``margin`` frames from any ``bad`` frame,
+    keeping those of ``min_len`` frames or more (stop exclusive).
+
+    The margin drops the approach to a support too (climbing onto the box,
+    reaching for the bar), which the floor alone cannot explain either.
+    """
+    bad = np.asarray(bad, bool)
+    n = len(bad)
+    near = bad.copy()
+    for i in np.flatnonzero(bad):
+        near[max(0, i - margin) : i + margin + 1] = True
+    segs, t = [], 0
+    while t < n:
+        if near[t]:
+            t += 1
+            continue
+        e = t
+        while e < n and not near[e]:
+            e += 1
+        if e - t >= min_len:
+            segs.append((t, e))
+        t = e
+    return segs
+
+
 def reference_from_motion(spec: hu.HumanoidSpec, rotmats: jax.Array, root_trans: jax.Array, fps: float = 30.0,
                           offsets=None, ground_feet: bool = False) -> Reference:  # fmt: skip
     """Jittable :func:`build_reference` of ONE clip (rotmats [T, 24, 3, 3], root [T, 3]).

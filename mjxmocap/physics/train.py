@@ -127,6 +127,22 @@ def default_config() -> ConfigDict:
     # (reference.build_reference): the bank's feet dip 13 mm (median) into it.
     c.data.ground_feet = True
     c.data.include = ()  # clip names to keep; empty = every clip of the split
+    # Cut clips where no flat floor can hold the body: every body more than
+    # support_height_m above it for longer than max_unsupported_s (the
+    # longest flight in the bank's flat-floor clips, jumps and flips, is 16
+    # frames, 0.53 s). CMU subject 01 hangs from and stands on a playground
+    # structure for up to 9 s in clips whose median stance is on the floor,
+    # so the stance filter above keeps them: 21-49 % of five such takes'
+    # frames are unsupported (measured on the shipped bank). Frames within
+    # unsupported_margin_s of such a run go too (the climb onto the support);
+    # what is left is kept as segments of at least min_segment_frames. On the
+    # shipped train split: 88 clips / 33,270 frames (mirrors included) ->
+    # 110 clips and segments / 29,076 frames.
+    # 0 = whole clips (policies trained before this existed).
+    c.data.max_unsupported_s = 0.7
+    c.data.support_height_m = 0.05
+    c.data.unsupported_margin_s = 0.5
+    c.data.min_segment_frames = 45
     c.network = ConfigDict()
     c.network.policy_hidden = (512, 512, 256)
     c.network.value_hidden = (512, 512, 256)
@@ -161,12 +177,15 @@ def default_config() -> ConfigDict:
     return c.lock()
 
 
-def load_clips(cfg: ConfigDict):
+def load_clips(cfg: ConfigDict, spec: hu.HumanoidSpec | None = None):
     """(root_trans, rotmats) at 30 fps for the config's split, with mirrors.
 
     Converts every frame of the bank at once (one compile) rather than clip
     by clip. Mirroring: M = diag(1, -1, 1) on positions, M R M on rotations,
     left/right joints swapped (kinematics.mirror_motion, tested there).
+    With ``data.max_unsupported_s`` > 0 a clip with unsupported stretches
+    comes back as its trackable segments, named ``clip[start:stop]`` (frames
+    of the bank clip), each with ``segment`` in its info.
     """
     from mjxmocap.body import rotations as rot
     from mjxmocap.body import skeleton as sk
@@ -178,6 +197,16 @@ def load_clips(cfg: ConfigDict):
     m = np.array([1.0, -1.0, 1.0], np.float32)
     clips, names = [], []
     lim = cfg.data.max_stance_height_mm
+    if cfg.data.max_unsupported_s > 0:
+        from mjxmocap.body import kinematics as kin
+
+        spec = spec or hu.build(cfg.env.humanoid)
+        offsets = jnp.asarray(sk.scaled_offsets(spec.shape), jnp.float32)
+        root_all = jnp.asarray(arrays["root_trans"], jnp.float32)
+        pos, grot = jax.jit(kin.forward_kinematics)(jnp.asarray(rm_all), root_all, offsets)
+        low = reflib.lowest_support(spec, pos, grot)  # every frame of the bank at once
+        fps = float(cfg.env.control_hz)
+        max_run, margin = int(round(cfg.data.max_unsupported_s * fps)), int(round(cfg.data.unsupported_margin_s * fps))
     for i, info in enumerate(infos):
         if cfg.data.split != "all" and info["split"] != cfg.data.split:
             continue
@@ -189,13 +218,21 @@ def load_clips(cfg: ConfigDict):
         if cfg.data.include and info["name"] not in cfg.data.include:
             continue
         s0, n = int(arrays["clip_start"][i]), int(arrays["clip_len"][i])
-        root, rm = np.asarray(arrays["root_trans"][s0 : s0 + n], np.float32), rm_all[s0 : s0 + n]
-        clips.append((root, rm))
-        names.append({**info, "mirrored": False})
-        if cfg.data.mirror:
-            rmm = (rm * m[:, None] * m[None, :])[:, sk.MIRROR_PERM]
-            clips.append((root * m, rmm))
-            names.append({**info, "name": info["name"] + "@mirrored", "mirrored": True})
+        segs = [(0, n)]
+        if cfg.data.max_unsupported_s > 0:
+            bad = reflib.unsupported_runs(low[s0 : s0 + n], float(cfg.data.support_height_m), max_run)
+            if bad.any():
+                segs = reflib.trackable_segments(bad, margin, int(cfg.data.min_segment_frames))
+        for a, b in segs:
+            root = np.asarray(arrays["root_trans"][s0 + a : s0 + b], np.float32)
+            rm = rm_all[s0 + a : s0 + b]
+            seg = {} if (a, b) == (0, n) else {"name": f"{info['name']}[{a}:{b}]", "segment": [a, b]}
+            clips.append((root, rm))
+            names.append({**info, **seg, "mirrored": False})
+            if cfg.data.mirror:
+                rmm = (rm * m[:, None] * m[None, :])[:, sk.MIRROR_PERM]
+                clips.append((root * m, rmm))
+                names.append({**info, **seg, "name": seg.get("name", info["name"]) + "@mirrored", "mirrored": True})
     if cfg.data.max_clips:
         clips, names = clips[: cfg.data.max_clips], names[: cfg.data.max_clips]
     if not clips:
@@ -338,7 +375,7 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
     if env is None:
         spec = hu.build(cfg.env.humanoid)
         if clips is None:
-            clips, infos = load_clips(cfg)
+            clips, infos = load_clips(cfg, spec)
         else:
             infos = [{"name": f"clip{i}"} for i in range(len(clips))]
         ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz, ground_feet=cfg.data.ground_feet)
