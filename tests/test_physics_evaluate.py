@@ -58,6 +58,8 @@ def test_cli_runs_pd_baseline_on_heldout_and_rejects_a_missing_policy(tmp_path, 
     assert ev.main(["--splits", "heldout", "--max-frames", "8", "--pd-only", "--out", str(out)]) == 0
     res = json.loads(out.read_text())
     assert res["policy"].startswith("none") and res["helper_forces"].startswith("none")
+    # the PD baseline takes the shipped policy's data config (whole clips if it predates the cut)
+    assert res["cut_unsupported_s"] == ev.load_policy(ev.DEFAULT_POLICY)[0].data.max_unsupported_s
     for key in ("heldout_clean", "heldout_noisy"):
         rows = res["splits"][key]["clips"]
         assert len(rows) >= 4 and all(r["frames"] == 8 for r in rows)
@@ -83,3 +85,10 @@ def test_policies_from_before_grounding_load_as_they_were_trained(tmp_path):
             meta["config"]["data"]["ground_feet"] = saved
         (tmp_path / "p.json").write_text(json.dumps(meta))
         assert ev.load_policy(str(tmp_path / "p.msgpack"))[0].data.ground_feet is want, saved
+    # likewise data.max_unsupported_s: a policy trained on whole clips is judged on whole clips
+    for saved, want in ((None, 0.0), (0.7, 0.7), (0.0, 0.0)):
+        meta["config"]["data"].pop("max_unsupported_s", None)
+        if saved is not None:
+            meta["config"]["data"]["max_unsupported_s"] = saved
+        (tmp_path / "p.json").write_text(json.dumps(meta))
+        assert ev.load_policy(str(tmp_path / "p.msgpack"))[0].data.max_unsupported_s == want, saved

@@ -154,13 +154,17 @@ def _overall(rows):
 
 
 def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0, log=print,
-             pd_only: bool = False, physics: str = "mjx", ground_feet: bool | None = None) -> dict:  # fmt: skip
+             pd_only: bool = False, physics: str = "mjx", ground_feet: bool | None = None,
+             cut_unsupported: bool | None = None) -> dict:  # fmt: skip
     """pd_only: zero residual (PD servos on the reference alone, the policy's
     env config): the baseline that shows what the policy adds. physics: the
     engine the humanoid runs on, "mjx" (what the capture uses; the default
     whatever the policy trained on) or "mujoco_c" (same model, MuJoCo C).
     ground_feet: lift reference frames whose soles dip under the floor
-    (reference.build_reference); None = as the policy's config says."""
+    (reference.build_reference); None = as the policy's config says.
+    cut_unsupported: judge the trackable segments of clips with stretches no
+    flat floor holds (train.load_clips, data.max_unsupported_s) or whole
+    clips; None = as the policy was trained."""
     cfg, params, obs_size, act_size, meta = load_policy(policy_path)
     policy = trainlib.make_policy_fn(cfg, params, obs_size, act_size, deterministic=True)
     if pd_only:
@@ -168,10 +172,14 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
     spec = hu.build(cfg.env.humanoid)
     if ground_feet is not None:
         cfg.data.ground_feet = bool(ground_feet)
+    if cut_unsupported is not None:
+        default = trainlib.default_config().data.max_unsupported_s
+        cfg.data.max_unsupported_s = (cfg.data.max_unsupported_s or default) if cut_unsupported else 0.0
     results = {"policy": "none: zero residual, PD on the reference" if pd_only else os.path.relpath(policy_path, REPO),
                "policy_env_steps": None if pd_only else meta.get("total_env_steps"),
                "physics": physics, "policy_trained_on": cfg.env.physics,
                "reference_ground_feet": bool(cfg.data.ground_feet),
+               "cut_unsupported_s": float(cfg.data.max_unsupported_s),
                "helper_forces": "none (the env has no residual root force)", "device": str(jax.devices()[0]),
                "host": platform.node(), "success_rule": f"mean body distance <= {SUCCESS_DISTANCE} m on every frame",
                "splits": {}}  # fmt: skip
@@ -220,13 +228,16 @@ def main(argv=None):
                     help="engine: mjx (the capture's; default) or mujoco_c (same model, MuJoCo C, faster on CPUs)")
     ap.add_argument("--ground-feet", default=None, action=argparse.BooleanOptionalAction,
                     help="lift reference frames whose soles dip under the floor (default: the policy's config)")
+    ap.add_argument("--cut-unsupported", default=None, action=argparse.BooleanOptionalAction,
+                    help="judge the segments of clips left after cutting stretches no flat floor holds "
+                         "(train.load_clips; default: as the policy was trained)")  # fmt: skip
     ap.add_argument("--out", default=None, help="default experiments/results/policy_eval[_pd_only].json")
     a = ap.parse_args(argv)
     if a.out is None:
         a.out = os.path.join(REPO, "experiments", "results", f"policy_eval{'_pd_only' if a.pd_only else ''}.json")
     try:
         res = evaluate(a.policy, tuple(a.splits.split(",")), a.max_frames, pd_only=a.pd_only, physics=a.physics,
-                       ground_feet=a.ground_feet)  # fmt: skip
+                       ground_feet=a.ground_feet, cut_unsupported=a.cut_unsupported)  # fmt: skip
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
