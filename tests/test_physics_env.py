@@ -124,12 +124,11 @@ def test_trackable_segments_keep_long_runs_away_from_bad_frames():
     assert reflib.trackable_segments(np.ones(50, bool), 15, 1) == []
 
 
-def test_lowest_support_reads_the_floor_and_the_air():
-    spec = hu.build(hu.default_config())
-    root, rm = reflib.standing_clip(4)
-    ref = reflib.build_reference(spec, [(root, rm)], ground_feet=True)
-    pos, grot = np.array(ref.body_pos), np.array(ref.body_rot)
-    np.testing.assert_allclose(reflib.lowest_support(spec, pos, grot), 0.0, atol=1e-5)  # soles on the floor
+def test_lowest_support_reads_the_floor_and_the_air(standing_env):
+    spec = standing_env.spec
+    pos, grot = np.array(standing_env.ref.body_pos[:4]), np.array(standing_env.ref.body_rot[:4])
+    pos[..., 2] -= reflib.lowest_sole(spec, pos, grot)[:, None]  # soles on the floor
+    np.testing.assert_allclose(reflib.lowest_support(spec, pos, grot), 0.0, atol=1e-5)
     pos[2:, :, 2] += 0.3
     np.testing.assert_allclose(reflib.lowest_support(spec, pos, grot)[2:], 0.3, atol=1e-5)
     # soles in the air, the pelvis near the floor (lying, sitting): its centre less the body radius
@@ -139,15 +138,16 @@ def test_lowest_support_reads_the_floor_and_the_air():
     assert abs(reflib.lowest_support(spec, flat, grot[:1])[0] - (0.08 - reflib.BODY_RADIUS)) < 1e-6
 
 
-def test_training_clips_are_cut_where_a_playground_holds_the_body():
+def test_training_clips_are_cut_where_a_playground_holds_the_body(standing_env):
     from mjxmocap.physics import train
 
     cfg = train.default_config().copy_and_resolve_references()
     cfg.data.include = ("cmu_01_03", "humanoid3d_walk")
-    clips, infos = train.load_clips(cfg)
+    spec = standing_env.spec  # the default humanoid, as cfg.env.humanoid builds it
+    clips, infos = train.load_clips(cfg, spec)
     whole_cfg = cfg.copy_and_resolve_references()
     whole_cfg.data.max_unsupported_s = 0.0
-    whole, whole_infos = train.load_clips(whole_cfg)
+    whole, whole_infos = train.load_clips(whole_cfg, spec)
     assert [i["name"] for i in whole_infos] == ["cmu_01_03", "cmu_01_03@mirrored", "humanoid3d_walk",
                                                 "humanoid3d_walk@mirrored"]  # fmt: skip
     # the walk is on the floor throughout: whole, and the same frames either way
@@ -159,7 +159,6 @@ def test_training_clips_are_cut_where_a_playground_holds_the_body():
     segs = [i for i in infos if i["name"].startswith("cmu_01_03") and not i["mirrored"]]
     assert len(segs) >= 2 and all(i["name"] == f"cmu_01_03[{a}:{b}]" for i in segs for a, b in [i["segment"]])
     n = len(whole[0][0])
-    spec = hu.build(cfg.env.humanoid)
     full = reflib.build_reference(spec, [whole[0]])
     low = reflib.lowest_support(spec, full.body_pos, full.body_rot)
     bad = reflib.unsupported_runs(low, cfg.data.support_height_m, 21)
