@@ -84,6 +84,14 @@ def test_motion_quality_hand_made():
     assert q["foot_sliding_right_mm"] == 0.0  # no contact pair: mean over an empty set is 0
     assert q["foot_sliding_mm"] == pytest.approx(5.0, abs=0.01)
     assert q["contact_share_left"] == 1.0 and q["contact_share_right"] == 0.0
+    assert "foot_sliding_tracked_mm" not in q
+    # A re-initialisation jumps the body 30 cm between frames 2 and 3 (frame 3 not tracked): the
+    # pooled figure counts the jump, the tracked one only the 5 mm pairs with both frames tracked.
+    rot, root = rest_motion(6, step=(0.005, 0.0, 0.0))
+    root[3:, 0] += 0.3
+    q = motion_quality(fk(rot, root)[0], FPS, left_only[:1].repeat(6, 0), success=[1, 1, 1, 0, 1, 1])
+    assert q["foot_sliding_mm"] == pytest.approx((4 * 5.0 + 305.0) / 5, abs=0.01)
+    assert q["foot_sliding_tracked_mm"] == pytest.approx(5.0, abs=0.01)  # pairs 0-1, 1-2, 4-5
     # 3 cm up with no contact at all: airborne height 30 mm on 100% of frames; floating counts no frame.
     rot, root = rest_motion(5, dz=0.03)
     q = motion_quality(fk(rot, root)[0], FPS, np.zeros((5, 2), bool), success=[1, 1, 0, 1, 1])

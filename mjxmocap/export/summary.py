@@ -18,6 +18,9 @@ Metrics of :func:`motion_quality` (lengths in mm):
   joints (ankle and toe) of a foot that is in contact in both frames of the
   pair, pooled over both feet (``eval.metrics.foot_sliding`` with each foot's
   contact as the mask). ``foot_sliding_left_mm`` / ``_right_mm`` per foot.
+  ``foot_sliding_tracked_mm`` (when ``success`` is given): the same over the
+  pairs whose two frames were both tracked, leaving out the jumps where the
+  humanoid was re-initialised on the kinematic motion.
 - ``floating_mm``: mean lowest sole clearance (of both feet, clipped at 0) on
   frames where at least one foot is labelled in contact: should be ~0; large
   values mean the body hovers while the capture says it stands
@@ -79,14 +82,25 @@ def motion_quality(joints, fps: float, contacts, floor_z: float = 0.0, *, shape=
     soles[..., 2] -= sole_heights(shape)[feet]
     pen_mean, pen_max, pen_share = metrics.ground_penetration(soles, foot_joints=None, ground_z=floor_z)
 
-    slide_sum, pairs = 0.0, 0
-    per_foot: dict = {}
-    for name, foot, col in (("left", LEFT_FOOT, 0), ("right", RIGHT_FOOT, 1)):
-        # contact_threshold = inf: every pair counts as planted; the contact labels are the mask.
-        s = float(metrics.foot_sliding(joints, joints, contacts[:, col], foot_joints=foot, contact_threshold=np.inf))
-        n = int(np.sum(contacts[1:, col] & contacts[:-1, col]))
-        per_foot[f"foot_sliding_{name}_mm"] = s
-        slide_sum, pairs = slide_sum + s * n, pairs + n
+    if success is not None:
+        success = _checks.bool_frames("success", success, (), t)
+
+    def sliding(mask_of_foot):
+        """Pooled sliding (mm) and per foot, each foot's frames masked by mask_of_foot(col)."""
+        total, pairs, per = 0.0, 0, []
+        for foot, col in ((LEFT_FOOT, 0), (RIGHT_FOOT, 1)):
+            m = mask_of_foot(col)
+            # contact_threshold = inf: every pair counts as planted; the mask selects the frames.
+            s = float(metrics.foot_sliding(joints, joints, m, foot_joints=foot, contact_threshold=np.inf))
+            n = int(np.sum(m[1:] & m[:-1]))
+            per.append(s)
+            total, pairs = total + s * n, pairs + n
+        return (total / pairs if pairs else 0.0), per
+
+    slide, (slide_l, slide_r) = sliding(lambda col: contacts[:, col])
+    per_foot = {"foot_sliding_left_mm": slide_l, "foot_sliding_right_mm": slide_r}
+    if success is not None:
+        per_foot["foot_sliding_tracked_mm"] = sliding(lambda col: contacts[:, col] & success)[0]
 
     any_contact = contacts.any(-1)
     out = {
@@ -97,7 +111,7 @@ def motion_quality(joints, fps: float, contacts, floor_z: float = 0.0, *, shape=
         "penetration_mean_mm": float(pen_mean),
         "penetration_max_mm": float(pen_max),
         "penetration_share": float(pen_share),
-        "foot_sliding_mm": slide_sum / pairs if pairs else 0.0,
+        "foot_sliding_mm": slide,
         **per_foot,
         "floating_mm": float(metrics.floating(soles, any_contact, ground_z=floor_z)),
         "airborne_height_mm": float(metrics.floating(soles, ~any_contact, ground_z=floor_z)),
@@ -107,7 +121,7 @@ def motion_quality(joints, fps: float, contacts, floor_z: float = 0.0, *, shape=
         "jitter_m_s3": float(metrics.jitter(joints, fps)) if t >= 4 else 0.0,
     }
     if success is not None:
-        out["success_share"] = float(np.mean(_checks.bool_frames("success", success, (), t)))
+        out["success_share"] = float(np.mean(success))
     return out
 
 
