@@ -160,8 +160,33 @@ def test_compiled_capture_runs_and_does_not_retrace(shipped, shipped_capture):
     lowest = sole.min(-1)  # the lower foot per frame
     # MuJoCo's soft contacts let a stomping foot sink a few cm for a frame or two
     assert np.percentile(lowest, 5) > -0.04 and lowest.min() > -0.10 and np.median(lowest) < 0.10
+    # contacts are the simulator's: a foot flagged on the floor has its sole at it (MuJoCo's soft
+    # contact: about 1 mm in), one 3 cm up is never flagged, and both kinds of frame occur
+    con = P.stitch(np.asarray(out["contacts"][0]), T, S)[3:][ok]
+    assert 0.05 < con.mean() < 0.98, con.mean()
+    assert np.all(sole[con] < 0.01) and not np.any(con[sole > 0.03])
     # the simulation stays near the kinematic estimate on most frames of the clip
     assert float(np.mean(ok)) > 0.5
+
+
+def test_sim_foot_contacts_read_the_sole_floor_pairs():
+    from types import SimpleNamespace
+
+    from mjxmocap.capture import track as tracklib
+
+    spec = SimpleNamespace(floor_geom=0, foot_geom_ids=np.array([4, 8, 5, 9]))  # l/r heel box, l/r toe box
+
+    def contacts(pairs):
+        g1, g2, dist = (jnp.asarray(v) for v in zip(*pairs, strict=True))
+        d = SimpleNamespace(_impl=SimpleNamespace(contact=SimpleNamespace(geom1=g1, geom2=g2, dist=dist)))
+        return np.asarray(tracklib.sim_foot_contacts(spec, d)).tolist()
+
+    none = [(0, 1, 0.8), (-1, -1, 0.0)]  # the pelvis far up; an unused slot
+    assert contacts(none) == [False, False]
+    assert contacts(none + [(0, 4, -0.0012)]) == [True, False]  # left heel in the floor
+    assert contacts(none + [(9, 0, 0.0005)]) == [False, True]  # right toe 0.5 mm off: touching
+    assert contacts(none + [(0, 5, 0.002), (0, 8, 0.05)]) == [False, False]  # 2 mm / 5 cm up
+    assert contacts(none + [(4, 8, -0.01)]) == [False, False]  # the feet touch each other, not the floor
 
 
 def test_select_hypothesis_prefers_fewest_failures_then_lowest_loss():

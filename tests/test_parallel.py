@@ -88,8 +88,8 @@ def test_sharded_capture_matches_one_device(four_devices, shipped_capture):
     # so the difference is the device count's rounding, not a race. Window 0 (the first STRIDE frames)
     # depends on no later window, so it must agree tightly: joints within 3 cm on every frame
     # (measured 2026-12-17: 9.2 mm at worst, on frames 13-16; CI's CPU rounds differently),
-    # flags on 95 % of its frames (contact flags where a sole hovers within 1 cm of the contact
-    # height may flip); over the whole clip the median frame within 2 cm. Another clip or
+    # flags on 95 % of its frames (contact flags where a sole is within 1 cm of the floor, where
+    # the simulator's contacts switch, may flip); over the whole clip the median frame within 2 cm. Another clip or
     # scrambled rows would be off by metres.
     from capture_case import STRIDE, T
 
@@ -99,7 +99,9 @@ def test_sharded_capture_matches_one_device(four_devices, shipped_capture):
     many = r["capture_row0"]
     assert set(one) == set(many)
     w0 = slice(0, STRIDE)
-    hover = P.default_config().contact_height
+    # where a flag may flip: a sole near the floor (simulator contacts) or near the height rule's threshold
+    cfg = P.default_config()
+    hover = 0.0 if cfg.contacts == "sim" else cfg.contact_height
     for k in one:
         assert one[k].shape == many[k].shape, k
         if k in P.PER_WINDOW:

@@ -89,7 +89,11 @@ def default_config() -> ml_collections.ConfigDict:
     c.deterministic = False  # DDIM-style re-noising instead of fresh VAE noise
     c.fail_distance = 0.5  # m, mean body distance: tracking failed (UHC/PHC rule)
     c.reset_on_fail = True
-    c.contact_height = 0.03  # m, sole within this of the floor = contact
+    # Foot contacts of the output: "sim", the simulator's sole-floor contacts
+    # (the height rule on frames it did not just step), or "height", a sole
+    # within contact_height of the floor (capture.track).
+    c.contacts = "sim"
+    c.contact_height = 0.03  # m
     c.min_depth = 0.3  # m, depth floor of the projection
     # H hypotheses per window, best kept (see module doc); cost grows ~H times.
     c.hypotheses = 1
@@ -262,7 +266,8 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
     S = int(c.stride)
     init_start, track = tracklib.make_tracker(models.policy_cfg, spec, models.obs_size, models.action_size,
                                               fail_distance=c.fail_distance, reset_on_fail=c.reset_on_fail,
-                                              contact_height=c.contact_height, save_frame=S)  # fmt: skip
+                                              contact_height=c.contact_height, contacts=c.contacts,
+                                              save_frame=S)  # fmt: skip
     fps = float(models.policy_cfg.env.control_hz)
     # the estimate's frames with soles under the floor are lifted if the policy was trained so
     ground = bool(models.policy_cfg.data.ground_feet)

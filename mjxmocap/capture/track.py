@@ -17,8 +17,16 @@ is then re-initialised on the reference at that frame (PhysDiff's reset), so
 one fall does not ruin the rest of the window; the frame is flagged
 (``success`` False) and the capture step zeroes its gradient condition.
 
-Contacts: a foot is in contact when the lowest point of its sole boxes is
-within ``contact_height`` of the floor (z = 0).
+Contacts (``contacts="sim"``, the default): a foot is in contact when the
+simulator has one of its sole boxes touching the floor at that frame (a
+contact of the box with the floor closer than ``CONTACT_DIST``: MuJoCo's
+soft contact holds a standing foot about 1 mm deep). Frames the simulator
+did not just step (the window's first frame when it starts on the
+estimate, and re-initialised frames) fall back to the height rule, which
+``contacts="height"`` uses everywhere: the lowest point of a foot's sole
+boxes within ``contact_height`` of the floor (z = 0). The height rule also
+flags a foot swinging low over the floor: on the demo clip, tracked feet
+flagged so with a sole 5-30 mm up moved 28 mm per frame.
 """
 
 from __future__ import annotations
@@ -38,6 +46,23 @@ from mjxmocap.physics import reference as reflib
 from mjxmocap.physics import train as trainlib
 from mjxmocap.physics.env import sole_lowest  # noqa: F401 (re-exported)
 
+# m: a sole box closer to the floor than this is touching it (contact distance, < 0 inside)
+CONTACT_DIST = 1e-3
+
+
+def sim_foot_contacts(spec, d) -> jax.Array:
+    """[2] bool (left, right): a sole box of the foot touches the floor in MJX state ``d``.
+
+    Reads the contacts of the last ``mjx.step`` (pairs and distances), so it
+    is meaningful only for a state that step produced.
+    """
+    con = d._impl.contact
+    floor = int(spec.floor_geom)
+    other = jnp.where(con.geom1 == floor, con.geom2, jnp.where(con.geom2 == floor, con.geom1, -1))
+    active = con.dist < CONTACT_DIST
+    box = jnp.stack([jnp.any(active & (other == int(g))) for g in np.asarray(spec.foot_geom_ids)])
+    return jnp.stack([box[0] | box[2], box[1] | box[3]])  # foot_geom_ids: l_ankle, r_ankle, l_foot, r_foot
+
 
 @struct.dataclass
 class Tracked:
@@ -51,7 +76,8 @@ class Tracked:
 
 
 def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_distance: float = 0.5,
-                 reset_on_fail: bool = True, contact_height: float = 0.03, save_frame: int = -1):  # fmt: skip
+                 reset_on_fail: bool = True, contact_height: float = 0.03, contacts: str = "sim",
+                 save_frame: int = -1):  # fmt: skip
     """``(init_start, track)`` for one window (see module doc).
 
     - ``init_start(batch) -> start``: "no carried state" for ``batch`` humanoids;
@@ -69,6 +95,8 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
     reference's FK, which equals MuJoCo's (tested in test_humanoid); a
     carried start is a whole simulated state.
     """
+    if contacts not in ("sim", "height"):
+        raise ValueError(f"contacts must be 'sim' or 'height', got {contacts!r}")
     ecfg = policy_cfg.env.copy_and_resolve_references()
     ecfg.noise.enabled = False
     ecfg.init_hinge_noise = 0.0
@@ -99,12 +127,15 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
         d = mjx.make_data(mx)
         return jax.tree.map(lambda a: jnp.broadcast_to(a, (batch, *a.shape)), d), jnp.zeros((batch,), bool)
 
-    def measure(d, ok):
+    def measure(d, ok, stepped):
+        """The frame's record; ``stepped``: d comes straight from ``mjx.step`` (its contacts are current)."""
         sole = sole_lowest(spec, d.xpos, d.xmat)
         sole = jnp.stack([jnp.minimum(sole[0], sole[2]), jnp.minimum(sole[1], sole[3])])
-        contacts = sole < contact_height
+        contacts_ = sole < contact_height
+        if contacts == "sim":
+            contacts_ = jnp.where(stepped, sim_foot_contacts(spec, d), contacts_)
         return Tracked(qpos=d.qpos, qvel=d.qvel, body_pos=d.xpos[body_ids], body_rot=d.xmat[body_ids], success=ok,
-                       contacts=contacts, sole_height=sole)  # fmt: skip
+                       contacts=contacts_, sole_height=sole)  # fmt: skip
 
     def track(policy_params, ref: reflib.Reference, start):
         env = copy.copy(base_env)
@@ -127,15 +158,18 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
             dist = jnp.mean(jnp.linalg.norm(d.xpos[body_ids] - ref.body_pos[f], axis=-1))
             finite = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
             ok = finite & (dist <= fail_distance)
+            stepped = ok
             if reset_on_fail:
                 dr = on_reference(d, ref, f)
                 fresh = s1.replace(pipeline_state=dr, obs=env._observe(dr, s1.info))
                 s1 = jax.tree.map(lambda a_, b_: jnp.where(ok, a_, b_), s1, fresh)
+            else:
+                stepped = jnp.asarray(True)
             saved = jax.tree.map(lambda a_, b_: jnp.where(f == save, a_, b_), s1.pipeline_state, saved)
-            return (s1, saved), measure(s1.pipeline_state, ok)
+            return (s1, saved), measure(s1.pipeline_state, ok, stepped)
 
         (_, saved), rest = jax.lax.scan(body, (s0, d0), None, length=W - 1)
-        first = measure(d0, jnp.asarray(True))
+        first = measure(d0, jnp.asarray(True), use)  # a carried state's contacts are its last step's
         tracked = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
         return tracked, (saved, jnp.ones((), bool))
 
