@@ -143,6 +143,13 @@ def lowest_support(spec: hu.HumanoidSpec, body_pos, body_rot) -> np.ndarray:
     return np.minimum(sole, np.asarray(body_pos)[:, rest, 2].min(-1) - BODY_RADIUS)
 
 
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[(start, stop)] of the runs of True in a bool array (stop exclusive)."""
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    edges = np.flatnonzero(m[1:] != m[:-1])
+    return list(zip(edges[0::2].tolist(), edges[1::2].tolist(), strict=True))
+
+
 def unsupported_runs(low: np.ndarray, height: float, max_frames: int) -> np.ndarray:
     """Frames [T] (bool) inside a run of MORE than ``max_frames`` frames with ``low > height``.
 
@@ -151,17 +158,9 @@ def unsupported_runs(low: np.ndarray, height: float, max_frames: int) -> np.ndar
     """
     air = np.asarray(low) > height
     out = np.zeros_like(air)
-    t, n = 0, len(air)
-    while t < n:
-        if not air[t]:
-            t += 1
-            continue
-        e = t
-        while e < n and air[e]:
-            e += 1
-        if e - t > max_frames:
-            out[t:e] = True
-        t = e
+    for a, b in _runs(air):
+        if b - a > max_frames:
+            out[a:b] = True
     return out
 
 
@@ -172,23 +171,10 @@ def trackable_segments(bad: np.ndarray, margin: int, min_len: int) -> list[tuple
     The margin drops the approach to a support too (climbing onto the box,
     reaching for the bar), which the floor alone cannot explain either.
     """
-    bad = np.asarray(bad, bool)
-    n = len(bad)
-    near = bad.copy()
-    for i in np.flatnonzero(bad):
-        near[max(0, i - margin) : i + margin + 1] = True
-    segs, t = [], 0
-    while t < n:
-        if near[t]:
-            t += 1
-            continue
-        e = t
-        while e < n and not near[e]:
-            e += 1
-        if e - t >= min_len:
-            segs.append((t, e))
-        t = e
-    return segs
+    near = np.zeros(len(bad), bool)
+    for a, b in _runs(bad):
+        near[max(0, a - margin) : b + margin] = True
+    return [(a, b) for a, b in _runs(~near) if b - a >= min_len]
 
 
 def reference_from_motion(spec: hu.HumanoidSpec, rotmats: jax.Array, root_trans: jax.Array, fps: float = 30.0,
