@@ -261,6 +261,22 @@ def test_infer_cli_errors(tmp_path, capsys):
     assert "--hypotheses" in capsys.readouterr().err
 
 
+def test_compile_cache_keeps_the_folder_jax_already_uses(tmp_path, monkeypatch):
+    # The CLI must not switch a caller's cache away (this session's, conftest.py): it did, in
+    # test_infer_cli_errors, and every later capture in the process compiled again (~150 s).
+    before = jax.config.jax_compilation_cache_dir
+    monkeypatch.delenv("MJXMOCAP_CACHE", raising=False)
+    try:
+        jax.config.update("jax_compilation_cache_dir", str(tmp_path / "callers"))
+        assert P.enable_compile_cache() == str(tmp_path / "callers")
+        monkeypatch.setenv("MJXMOCAP_CACHE", str(tmp_path / "env"))
+        assert P.enable_compile_cache() == str(tmp_path / "env")
+        assert P.enable_compile_cache(str(tmp_path / "arg")) == str(tmp_path / "arg")
+        assert jax.config.jax_compilation_cache_dir == str(tmp_path / "arg") and (tmp_path / "arg").is_dir()
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)
+
+
 # -- the batch evaluation (motion-bank held-out clips, synthetic detections) ---------------
 def test_evaluate_cli_errors(capsys):
     from mjxmocap import evaluate

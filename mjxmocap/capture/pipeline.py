@@ -134,11 +134,14 @@ def load_models(vae: str, denoiser: str, policy: str) -> tuple[Models, dict]:
 def enable_compile_cache(path: str | None = None) -> str:
     """Persist compiled programs (XLA's cache) so a second run skips most of the compile.
 
-    Default folder: $MJXMOCAP_CACHE or ~/.cache/mjxmocap/xla. Measured on the
-    2-core CPU: the MJX step program compiles in 51 s cold, 11 s from the cache.
+    Folder: ``path``, else $MJXMOCAP_CACHE, else the one JAX already uses
+    (JAX_COMPILATION_CACHE_DIR or ``jax_compilation_cache_dir``: a caller's
+    own cache is kept, not switched away from), else ~/.cache/mjxmocap/xla.
+    Measured on the 2-core CPU: the MJX step program compiles in 51 s cold,
+    11 s from the cache.
     """
     default = os.path.join(os.path.expanduser("~"), ".cache", "mjxmocap", "xla")
-    path = path or os.environ.get("MJXMOCAP_CACHE") or default
+    path = path or os.environ.get("MJXMOCAP_CACHE") or jax.config.jax_compilation_cache_dir or default
     os.makedirs(path, exist_ok=True)
     jax.config.update("jax_compilation_cache_dir", path)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)
