@@ -264,7 +264,7 @@ def test_infer_cli_errors(tmp_path, capsys):
 def test_compile_cache_keeps_the_folder_jax_already_uses(tmp_path, monkeypatch):
     # The CLI must not switch a caller's cache away (this session's, conftest.py): it did, in
     # test_infer_cli_errors, and every later capture in the process compiled again (~150 s).
-    before = jax.config.jax_compilation_cache_dir
+    before = jax.config.jax_compilation_cache_dir, jax.config.jax_persistent_cache_min_compile_time_secs
     monkeypatch.delenv("MJXMOCAP_CACHE", raising=False)
     try:
         jax.config.update("jax_compilation_cache_dir", str(tmp_path / "callers"))
@@ -274,7 +274,8 @@ def test_compile_cache_keeps_the_folder_jax_already_uses(tmp_path, monkeypatch):
         assert P.enable_compile_cache(str(tmp_path / "arg")) == str(tmp_path / "arg")
         assert jax.config.jax_compilation_cache_dir == str(tmp_path / "arg") and (tmp_path / "arg").is_dir()
     finally:
-        jax.config.update("jax_compilation_cache_dir", before)
+        jax.config.update("jax_compilation_cache_dir", before[0])
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", before[1])
 
 
 # -- the batch evaluation (motion-bank held-out clips, synthetic detections) ---------------
