@@ -57,13 +57,11 @@ def position_errors(stride: int, batch: int = 64, seed: int = 7) -> dict:
     variants = lifteval.make_variants(cfg, vae_cfg, off, lm)
 
     @jax.jit
-    def per_frame(x, x_gt):  # [B, W] mm
+    def per_frame(x, x_gt):  # [B, W] mm: the metrics with each frame as a clip of one frame
         jp, _ = feat.camera_joints(x, off)
         jg, _ = feat.camera_joints(x_gt, off)
-        s, R, t = mt.similarity_transform(jp, jg)
-        pa = jnp.linalg.norm(mt.apply_similarity(s, R, t, jp) - jg, axis=-1).mean(-1)
-        mp = jnp.linalg.norm(mt.root_align(jp) - mt.root_align(jg), axis=-1).mean(-1)
-        return 1000 * pa, 1000 * mp
+        jp, jg = jp[..., None, :, :], jg[..., None, :, :]
+        return mt.pa_mpjpe(jp, jg), mt.mpjpe(jp, jg)
 
     starts = np.asarray(data.starts)
     n = starts.size

@@ -140,8 +140,11 @@ def enable_compile_cache(path: str | None = None) -> str:
     Measured on the 2-core CPU: the MJX step program compiles in 51 s cold,
     11 s from the cache.
     """
+    callers = jax.config.jax_compilation_cache_dir
     default = os.path.join(os.path.expanduser("~"), ".cache", "mjxmocap", "xla")
-    path = path or os.environ.get("MJXMOCAP_CACHE") or jax.config.jax_compilation_cache_dir or default
+    path = path or os.environ.get("MJXMOCAP_CACHE") or callers or default
+    if path == callers:  # the caller's cache, with the caller's settings
+        return path
     os.makedirs(path, exist_ok=True)
     jax.config.update("jax_compilation_cache_dir", path)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 2.0)
