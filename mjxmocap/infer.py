@@ -148,6 +148,8 @@ def run(args, log=print) -> dict:
     cfg = P.default_config().copy_and_resolve_references()
     cfg.mode, cfg.num_steps, cfg.physics_steps = args.mode, args.steps, args.physics_steps
     cfg.hypotheses = args.hypotheses
+    if args.smooth is not None:
+        cfg.smooth_sigma = args.smooth
     W, S = models.window, int(cfg.stride)
     kp2d, conf = np.asarray(det30.kp2d, np.float32), np.asarray(det30.conf, np.float32)
     kpw, cfw = P.window_batch(kp2d, conf, W, S, P.padded_windows(len(kp2d), W, S))
@@ -249,6 +251,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--physics-steps", type=int, default=2, help="steps with physics s (< T)")
     ap.add_argument("--hypotheses", type=int, default=1,
                     help="captures per window, the one that tracks and reprojects best is kept (cost ~x H)")
+    ap.add_argument("--smooth", type=float, default=None,
+                    help="Gaussian sigma (frames) of the filter on each estimate before tracking "
+                         "(0 = off; default: the capture config's smooth_sigma)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--vae", help="VAE weights (default: assets/weights.json)")
     ap.add_argument("--denoiser", help="denoiser weights")
@@ -271,6 +276,8 @@ def main(argv=None) -> int:
             raise InputError("--max-frames must be >= 1")
         if args.hypotheses < 1:
             raise InputError(f"--hypotheses must be >= 1, got {args.hypotheses}")
+        if args.smooth is not None and args.smooth < 0:
+            raise InputError(f"--smooth must be >= 0, got {args.smooth}")
         if not 0 <= args.physics_steps < args.steps:
             raise InputError(f"--physics-steps must be in [0, --steps), got {args.physics_steps} with {args.steps}")
         run(args)

@@ -131,6 +131,28 @@ def test_guided_sample_without_gradient_feeds_zeros():
                         train_steps=5)  # fmt: skip
 
 
+def test_smooth_motion_keeps_constants_and_lines_and_damps_jitter():
+    T = 48
+    t = np.arange(T, dtype=np.float32)
+    const = jnp.broadcast_to(jnp.linspace(-1, 1, dn.MOTION_DIM), (2, T, dn.MOTION_DIM))
+    np.testing.assert_allclose(np.asarray(P.smooth_motion(const, 1.5)), np.asarray(const), atol=1e-6)
+    line = jnp.asarray(np.repeat((0.01 * t)[None, :, None], dn.MOTION_DIM, -1))
+    sm = np.asarray(P.smooth_motion(line, 1.5))[0]
+    r = (P.gaussian_kernel(1.5).size - 1) // 2  # the symmetric taps keep a line away from the ends
+    np.testing.assert_allclose(sm[r:-r], np.asarray(line)[0, r:-r], atol=1e-5)
+    jit = jnp.asarray(np.random.default_rng(0).normal(size=(1, T, dn.MOTION_DIM)).astype(np.float32))
+    step = lambda x: float(jnp.mean(jnp.abs(jnp.diff(x, axis=1))))  # noqa: E731
+    assert step(P.smooth_motion(jit, 1.5)) < 0.3 * step(jit)
+    assert P.smooth_motion(jit, 0) is jit
+    k = P.gaussian_kernel(1.5)
+    assert k.size == 11 and abs(float(k.sum()) - 1) < 1e-6 and np.allclose(k, k[::-1])
+    # the frame axis is the one given
+    np.testing.assert_allclose(np.asarray(P.smooth_motion(jnp.swapaxes(jit, 1, 2), 1.5, axis=-1)),
+                               np.asarray(jnp.swapaxes(P.smooth_motion(jit, 1.5), 1, 2)), atol=1e-6)  # fmt: skip
+    with pytest.raises(ValueError, match="sigma"):
+        P.gaussian_kernel(0.0)
+
+
 # -- the compiled capture on the shipped weights (one compile, CPU) --------------------
 @pytest.mark.slow
 def test_compiled_capture_runs_and_does_not_retrace(shipped, shipped_capture):
@@ -259,6 +281,8 @@ def test_infer_cli_errors(tmp_path, capsys):
     assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--person-box", "1,2,3"]) == 2
     assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--hypotheses", "0"]) == 2
     assert "--hypotheses" in capsys.readouterr().err
+    assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--smooth", "-1"]) == 2
+    assert "--smooth" in capsys.readouterr().err
 
 
 def test_compile_cache_keeps_the_folder_jax_already_uses(tmp_path, monkeypatch):
@@ -292,6 +316,8 @@ def test_evaluate_cli_errors(capsys):
     assert "not on a flat floor" in capsys.readouterr().err
     assert evaluate.main(["--hypotheses", "0"]) == 2
     assert "--hypotheses" in capsys.readouterr().err
+    assert evaluate.main(["--smooth", "-1"]) == 2
+    assert "--smooth" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -95,6 +95,11 @@ def default_config() -> ml_collections.ConfigDict:
     c.contacts = "sim"
     c.contact_height = 0.03  # m
     c.min_depth = 0.3  # m, depth floor of the projection
+    # Gaussian sigma (frames) of the temporal filter on each estimate before
+    # it becomes the tracking reference (0 = off). Per-frame VAE noise makes
+    # the estimate jitter from frame to frame; the policy tracks what it is
+    # given, jitter included (see ``smooth_motion``).
+    c.smooth_sigma = 0.0
     # H hypotheses per window, best kept (see module doc); cost grows ~H times.
     c.hypotheses = 1
     return c.lock()
@@ -162,6 +167,41 @@ def default_model_paths() -> dict:
     with open(os.path.join(REPO, "assets", "weights.json")) as f:
         rel = json.load(f)
     return {k: os.path.join(REPO, v) for k, v in rel.items()}
+
+
+# ---------------------------------------------------------------------------
+# Temporal filter of an estimate
+# ---------------------------------------------------------------------------
+def gaussian_kernel(sigma: float) -> np.ndarray:
+    """Normalised Gaussian taps over [-r, r], r = ceil(3 sigma) (numpy, static)."""
+    if not sigma > 0:
+        raise ValueError(f"sigma must be > 0, got {sigma}")
+    r = int(math.ceil(3.0 * sigma))
+    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
+    return (k / k.sum()).astype(np.float32)
+
+
+def smooth_motion(x: jax.Array, sigma: float, axis: int = -2) -> jax.Array:
+    """x filtered along its frame axis with a Gaussian of ``sigma`` frames (0: x itself).
+
+    The window's ends are extended with their edge frames, so a constant
+    motion is unchanged and the filter never reads outside the window. On
+    the 147-dim camera-frame motion the filter acts on the root position
+    and on each joint's 6D rotation, which the conversion to matrices
+    re-orthonormalises (Gram-Schmidt), so the result is a valid motion.
+
+    Measured by ``experiments/smooth_reference.py`` (kinematic windows and
+    the whole capture, side by side).
+    """
+    if sigma == 0:
+        return x
+    k = gaussian_kernel(float(sigma))
+    r = (k.size - 1) // 2
+    x = jnp.moveaxis(x, axis, 0)
+    T = x.shape[0]
+    xp = jnp.concatenate([jnp.repeat(x[:1], r, axis=0), x, jnp.repeat(x[-1:], r, axis=0)], axis=0)
+    y = sum(float(w) * jax.lax.slice_in_dim(xp, i, i + T, axis=0) for i, w in enumerate(k))
+    return jnp.moveaxis(y, 0, axis)
 
 
 # ---------------------------------------------------------------------------
@@ -286,6 +326,9 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
     if not 1 <= S <= W - 2:
         raise ValueError(f"stride must be in [1, window - 2] = [1, {W - 2}], got {S}")
     loss2d = dn._projection_loss_window
+    sigma_ref = float(c.smooth_sigma)
+    if sigma_ref < 0:
+        raise ValueError(f"smooth_sigma must be >= 0, got {sigma_ref}")
 
     def window_step(params, key, kp2d, conf, camera, start):
         """One window of every clip: [B, W, ...] -> outputs, next start state (H hypotheses each, best kept)."""
@@ -298,7 +341,7 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
         mu, sigma = encode(params["vae"], feats)
 
         def physics_fn(x):
-            root, r6 = jax.vmap(feat.motion_from_camera)(x, camera)
+            root, r6 = jax.vmap(feat.motion_from_camera)(smooth_motion(x, sigma_ref), camera)
             rm = rot.rot6d_to_matrix(r6)
             ref = jax.vmap(lambda r, t: reflib.reference_from_motion(spec, r, t, fps, offsets, ground))(rm, root)
             tr, nxt = jax.vmap(track, in_axes=(None, 0, 0))(params["policy"], ref, start)
