@@ -99,7 +99,7 @@ def default_config() -> ml_collections.ConfigDict:
     # it becomes the tracking reference (0 = off). Per-frame VAE noise makes
     # the estimate jitter from frame to frame; the policy tracks what it is
     # given, jitter included (see ``smooth_motion``).
-    c.smooth_sigma = 0.0
+    c.smooth_sigma = 1.5  # measured: experiments/results/smooth_reference.json
     # H hypotheses per window, best kept (see module doc); cost grows ~H times.
     c.hypotheses = 1
     return c.lock()
