@@ -55,15 +55,19 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=5)
     ap.add_argument("--physics-steps", type=int, default=2)
     ap.add_argument("--hypotheses", type=int, default=1, help="captures per window, best kept")
+    ap.add_argument("--smooth", type=float, default=None,
+                    help="temporal filter sigma in frames (default: the capture config's; 0 = off)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
     models, params = P.load_models(**P.default_model_paths())
     cfg = P.default_config().copy_and_resolve_references()
     cfg.num_steps, cfg.physics_steps, cfg.hypotheses = a.steps, a.physics_steps, a.hypotheses
+    if a.smooth is not None:
+        cfg.smooth_sigma = a.smooth
     T = int(round(a.clip_seconds * 30))
     kw, cw, camera = synthetic_windows(models, T, int(cfg.stride))
     rows = []
-    write = _writer(a, argv, models, T)
+    write = _writer(a, argv, models, T, float(cfg.smooth_sigma))
     for b in [int(x) for x in a.batches.split(",")]:
         capture = jax.jit(P.make_capture(models, cfg))
         kp = jnp.asarray(np.repeat(kw[None], b, 0))
@@ -89,13 +93,13 @@ def main(argv=None) -> int:
     return 0
 
 
-def _writer(a, argv, models, T):
+def _writer(a, argv, models, T, smooth_sigma: float):
     def write(rows):
         res = {
             "command": " ".join(["python -m experiments.bench_capture", *(argv if argv is not None else sys.argv[1:])]),
             "device": str(jax.devices()[0].device_kind), "platform": jax.default_backend(), "host": platform.node(),
             "cpus": os.cpu_count(), "clip_frames": T, "num_steps": a.steps, "physics_steps": a.physics_steps,
-            "hypotheses": a.hypotheses,
+            "hypotheses": a.hypotheses, "smooth_sigma": smooth_sigma,
             "weights": {k: os.path.relpath(v, P.REPO) for k, v in models.paths.items()}, "rows": rows,
             "clip_10s_after_compile_s": next((r["run_s"] for r in rows if r["batch"] == 1), None),
             "clip_10s_compile_s": next((r["compile_s"] for r in rows if r["batch"] == 1), None),
