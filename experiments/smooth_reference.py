@@ -29,21 +29,16 @@ import os
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_enable_concurrency_optimized_scheduler=false")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
-import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
 import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+from experiments import _heldout as H  # noqa: E402
 from mjxmocap import evaluate as capeval  # noqa: E402
 from mjxmocap.capture import pipeline as P  # noqa: E402
 from mjxmocap.eval import metrics as mt  # noqa: E402
-from mjxmocap.models import evaluate as lifteval  # noqa: E402
-from mjxmocap.models import train_denoiser as td  # noqa: E402
-from mjxmocap.models import train_vae as tv  # noqa: E402
 from mjxmocap.vision import features as feat  # noqa: E402
 
 VARIANTS = ("vae_mean", "denoise_5")
@@ -51,13 +46,8 @@ FIGS = ("pa_mpjpe_mm", "mpjpe_mm", "e_s_mm")
 
 
 def kinematic_windows(sigmas, stride: int = 24, batch: int = 64, seed: int = 7) -> dict:
-    paths = P.default_model_paths()
-    cfg, dn_params, _ = td.load_denoiser(paths["denoiser"])
-    vae_cfg, vae_params = td.load_vae(paths["vae"])
-    data, shape = tv.load_windows(cfg, "heldout", mirror=False, stride=stride)
-    off, lm = feat.default_offsets(np.asarray(shape))
-    batch_fn = jax.jit(td.make_batch_fn(cfg, off, lm, batch))
-    variants = lifteval.make_variants(cfg, vae_cfg, off, lm)
+    ctx = H.heldout_windows(stride, batch)
+    off = ctx.off
 
     @jax.jit
     def figures(x, x_gt):  # per window [B] for each sigma
@@ -68,18 +58,13 @@ def kinematic_windows(sigmas, stride: int = 24, batch: int = 64, seed: int = 7) 
             rows.append((mt.pa_mpjpe(jp, jg), mt.mpjpe(jp, jg), mt.speed_error(jp, jg)[0]))
         return rows
 
-    starts = np.asarray(data.starts)
-    n = starts.size
-    starts = np.concatenate([starts, np.repeat(starts[-1:], (-n) % batch)])
+    n = ctx.n
     acc = {k: [] for k in VARIANTS}
-    key = jax.random.PRNGKey(seed)
-    for i in range(0, starts.size, batch):
-        kb = jax.random.fold_in(key, i)
-        b = batch_fn(data, kb, jnp.asarray(starts[i : i + batch]))
-        ks = jax.random.fold_in(kb, 1)  # the same draws for both variants
+    for b, ks in H.batches(ctx, seed):
         for k in VARIANTS:
-            acc[k].append(jax.tree.map(np.asarray, figures(variants[k](dn_params, vae_params, b, ks), b["x"])))
-    out = {"windows": int(n), "window": int(cfg.model.window), "stride": stride, "variants": {}}
+            x = ctx.variants[k](ctx.dn_params, ctx.vae_params, b, ks)
+            acc[k].append(jax.tree.map(np.asarray, figures(x, b["x"])))
+    out = {"windows": n, "window": int(ctx.cfg.model.window), "stride": stride, "variants": {}}
     for k in VARIANTS:
         out["variants"][k] = {
             str(s): {f: float(np.concatenate([a[j][q] for a in acc[k]])[:n].mean()) for q, f in enumerate(FIGS)}
@@ -161,17 +146,7 @@ def main(argv=None) -> int:
             o = r["overall"]
             print(f"{name}: sim " + ", ".join(f"{c} {o['sim'][c]:.3g}" for c in capeval.COLUMNS)
                   + f"; kin PA-MPJPE {o['kin']['pa_mpjpe_mm']:.1f}, e_s {o['kin']['e_s_mm']:.1f}")  # fmt: skip
-    args = sys.argv[1:] if argv is None else argv
-    res.update(command="python -m experiments.smooth_reference " + " ".join(args),
-               machine={"platform": platform.platform(), "cpu_count": os.cpu_count(), "jax": jax.__version__,
-                        "devices": [str(d) for d in jax.devices()]},
-               weights=json.load(open(os.path.join(P.REPO, "assets", "weights.json"))),
-               wall_s=time.time() - t0)  # fmt: skip
-    os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
-    with open(a.out, "w") as f:
-        json.dump(res, f, indent=1)
-    plot(res, os.path.splitext(a.out)[0] + ".png")
-    print("wrote", a.out)
+    H.write_result(res, a.out, "experiments.smooth_reference", argv, t0, plot)
     return 0
 
 

@@ -25,22 +25,16 @@ Writes the JSON and a plot beside it (.png).
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import sys
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
+from experiments import _heldout as H
 from mjxmocap import evaluate as capeval
 from mjxmocap.capture import pipeline as P
 from mjxmocap.eval import metrics as mt
-from mjxmocap.models import evaluate as lifteval
-from mjxmocap.models import train_denoiser as td
-from mjxmocap.models import train_vae as tv
 from mjxmocap.vision import features as feat
 
 VARIANTS = ("vae_mean", "denoise_5")
@@ -48,13 +42,8 @@ SPANS = ((0, 32), (8, 40), (16, 48))
 
 
 def position_errors(stride: int, batch: int = 64, seed: int = 7) -> dict:
-    paths = P.default_model_paths()
-    cfg, dn_params, _ = td.load_denoiser(paths["denoiser"])
-    vae_cfg, vae_params = td.load_vae(paths["vae"])
-    data, shape = tv.load_windows(cfg, "heldout", mirror=False, stride=stride)
-    off, lm = feat.default_offsets(np.asarray(shape))
-    batch_fn = jax.jit(td.make_batch_fn(cfg, off, lm, batch))
-    variants = lifteval.make_variants(cfg, vae_cfg, off, lm)
+    ctx = H.heldout_windows(stride, batch)
+    off = ctx.off
 
     @jax.jit
     def per_frame(x, x_gt):  # [B, W] mm: the metrics with each frame as a clip of one frame
@@ -63,20 +52,14 @@ def position_errors(stride: int, batch: int = 64, seed: int = 7) -> dict:
         jp, jg = jp[..., None, :, :], jg[..., None, :, :]
         return mt.pa_mpjpe(jp, jg), mt.mpjpe(jp, jg)
 
-    starts = np.asarray(data.starts)
-    n = starts.size
-    starts = np.concatenate([starts, np.repeat(starts[-1:], (-n) % batch)])
+    n = ctx.n
     acc = {k: ([], []) for k in VARIANTS}
-    key = jax.random.PRNGKey(seed)
-    for i in range(0, starts.size, batch):
-        kb = jax.random.fold_in(key, i)
-        b = batch_fn(data, kb, jnp.asarray(starts[i : i + batch]))
-        ks = jax.random.fold_in(kb, 1)  # the same draws for both variants
+    for b, ks in H.batches(ctx, seed):
         for k in VARIANTS:
-            pa, mp = per_frame(variants[k](dn_params, vae_params, b, ks), b["x"])
+            pa, mp = per_frame(ctx.variants[k](ctx.dn_params, ctx.vae_params, b, ks), b["x"])
             acc[k][0].append(np.asarray(pa))
             acc[k][1].append(np.asarray(mp))
-    out = {"windows": int(n), "window": int(cfg.model.window), "stride": stride, "variants": {}}
+    out = {"windows": n, "window": int(ctx.cfg.model.window), "stride": stride, "variants": {}}
     for k in VARIANTS:
         pa, mp = (np.concatenate(a)[:n] for a in acc[k])
         out["variants"][k] = {
@@ -142,17 +125,7 @@ def main(argv=None) -> int:
         seen, whole = 100 * r["joints_in_image"], 100 * r["frames_all_joints_in_image"]
         print(f"{r['clip']:<30} depth {r['depth_min_m']:5.2f}-{r['depth_max_m']:5.2f} m, "
               f"joints in image {seen:5.1f} %, frames all in {whole:5.1f} %")  # fmt: skip
-    args = sys.argv[1:] if argv is None else argv
-    res.update(command="python -m experiments.window_position_error " + " ".join(args),
-               machine={"platform": platform.platform(), "cpu_count": os.cpu_count(), "jax": jax.__version__,
-                        "devices": [str(d) for d in jax.devices()]},
-               weights=json.load(open(os.path.join(P.REPO, "assets", "weights.json"))),
-               wall_s=time.time() - t0)  # fmt: skip
-    os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
-    with open(a.out, "w") as f:
-        json.dump(res, f, indent=1)
-    plot(res, os.path.splitext(a.out)[0] + ".png")
-    print("wrote", a.out)
+    H.write_result(res, a.out, "experiments.window_position_error", argv, t0, plot)
     return 0
 
 

@@ -1,0 +1,69 @@
+"""Shared by the kinematic experiments: held-out lifting windows in batches, and the result file.
+
+``heldout_windows(stride, batch)`` loads the shipped VAE and denoiser and
+the held-out windows (not mirrored) with their synthetic-detection batch
+function; ``batches(ctx, seed)`` yields (batch, key) with the same draws for
+every variant, the last batch padded with repeats of the last window (keep
+the first ``ctx.n`` rows). ``write_result`` adds the command, machine,
+weights and wall time, writes the JSON and a plot beside it (.png).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+import time
+from types import SimpleNamespace
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjxmocap.capture import pipeline as P
+from mjxmocap.models import evaluate as lifteval
+from mjxmocap.models import train_denoiser as td
+from mjxmocap.models import train_vae as tv
+from mjxmocap.vision import features as feat
+
+
+def heldout_windows(stride: int, batch: int = 64) -> SimpleNamespace:
+    """cfg, dn_params, vae_params, off (joint offsets), variants, batch_fn, data, starts (padded), n, batch."""
+    paths = P.default_model_paths()
+    cfg, dn_params, _ = td.load_denoiser(paths["denoiser"])
+    vae_cfg, vae_params = td.load_vae(paths["vae"])
+    data, shape = tv.load_windows(cfg, "heldout", mirror=False, stride=stride)
+    off, lm = feat.default_offsets(np.asarray(shape))
+    starts = np.asarray(data.starts)
+    n = starts.size
+    return SimpleNamespace(
+        cfg=cfg, dn_params=dn_params, vae_params=vae_params, off=off, data=data, n=int(n), batch=batch,
+        variants=lifteval.make_variants(cfg, vae_cfg, off, lm),
+        batch_fn=jax.jit(td.make_batch_fn(cfg, off, lm, batch)),
+        starts=np.concatenate([starts, np.repeat(starts[-1:], (-n) % batch)]),
+    )  # fmt: skip
+
+
+def batches(ctx: SimpleNamespace, seed: int = 7):
+    """Yield (batch dict, key for the variants) over all held-out windows."""
+    key = jax.random.PRNGKey(seed)
+    for i in range(0, ctx.starts.size, ctx.batch):
+        kb = jax.random.fold_in(key, i)
+        b = ctx.batch_fn(ctx.data, kb, jnp.asarray(ctx.starts[i : i + ctx.batch]))
+        yield b, jax.random.fold_in(kb, 1)  # the same draws for every variant
+
+
+def write_result(res: dict, out: str, module: str, argv, t0: float, plot) -> None:
+    """Add command / machine / weights / wall time to ``res``; write it to ``out`` and ``plot(res, png)``."""
+    args = sys.argv[1:] if argv is None else argv
+    res.update(command=f"python -m {module} " + " ".join(args),
+               machine={"platform": platform.platform(), "cpu_count": os.cpu_count(), "jax": jax.__version__,
+                        "devices": [str(d) for d in jax.devices()]},
+               weights=json.load(open(os.path.join(P.REPO, "assets", "weights.json"))),
+               wall_s=time.time() - t0)  # fmt: skip
+    os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
+    with open(out, "w") as f:
+        json.dump(res, f, indent=1)
+    plot(res, os.path.splitext(out)[0] + ".png")
+    print("wrote", out)
