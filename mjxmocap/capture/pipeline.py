@@ -11,8 +11,9 @@ frames apart) and each clip of the batch, in one XLA program:
 2. VAE encode -> per-frame N(mu, sigma) over the camera-frame motion;
 3. reverse diffusion from a VAE sample, K = ``num_steps`` x0-predicting
    steps (``models.denoiser``); the first K - s steps are kinematic;
-4. at the last s = ``physics_steps`` steps: the current x0 is converted from
-   the camera to the world frame (floor z = 0, gravity -z), turned into a
+4. at the last s = ``physics_steps`` steps: the current x0 is filtered over
+   the window's frames (``smooth_motion``, ``config.smooth_sigma``),
+   converted from the camera to the world frame (floor z = 0, gravity -z), turned into a
    tracking reference (``reference_from_motion``), MJX humanoids are reset
    on it and the tracking policy drives them over the window (``lax.scan``
    over frames, policy vmapped over the batch of humanoids); the simulated
