@@ -26,7 +26,7 @@ TEST_WORKERS ?= 2
 test: $(STAMP)
 	$(PY) -m pytest tests -n $(TEST_WORKERS) --dist loadfile -m "not expensive"
 
-# everything, also the tests marked expensive (extra capture compiles: ~5 min more on 2 cores)
+# everything, also the tests marked expensive (extra capture compiles: ~15 min more on 2 cores)
 test-all: $(STAMP)
 	$(PY) -m pytest tests -n $(TEST_WORKERS) --dist loadfile
 

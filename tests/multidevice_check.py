@@ -1,8 +1,9 @@
 """Run in a subprocess by test_parallel.py with N virtual CPU devices (the flag must precede jax).
 
-    python tests/multidevice_check.py N OUT.json
+    python tests/multidevice_check.py N OUT.json [PARTS]
 
-Compares, on the same inputs, one device against a mesh of N:
+PARTS: comma-separated, of ``sampler,capture,ppo`` (default all). Compares,
+on the same inputs, one device against a mesh of N:
 - ``sampler``: the kinematic denoiser sampler (no physics) -> must agree to float rounding;
 - ``capture``: the full physics-guided capture sharded over N devices, batch row 0 =
   capture_case. Its outputs go to OUT.json's folder as capture_row0.npz; test_parallel
@@ -20,6 +21,7 @@ import time
 
 N = int(sys.argv[1])
 OUT = os.path.abspath(sys.argv[2])
+PARTS = set((sys.argv[3] if len(sys.argv) > 3 else "sampler,capture,ppo").split(","))
 os.environ["XLA_FLAGS"] = (
     f"--xla_cpu_enable_concurrency_optimized_scheduler=false --xla_force_host_platform_device_count={N}"
 )
@@ -41,6 +43,7 @@ def diff(a, b):
 
 
 def main():
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))  # capture_case, test_physics_train
     res = {"devices": jax.device_count()}
     models, params = P.load_models(**P.default_model_paths())
     clips = [m for m, _ in MotionBank.load().clips("heldout", mirror=False)][: N - 1]  # padded to N
@@ -61,7 +64,17 @@ def main():
     assert n == N, (n, N)
     kpN, cfN, camN = parallel.put_batch(parallel.pad_batch((kp, cf, cam), n), mesh)
 
-    # -- kinematic sampler on the first window of every clip
+    if "sampler" in PARTS:
+        res["sampler_max_abs_diff"] = check_sampler(models, params, key, (kp, cf, cam), (kpN, cfN, camN), mesh)
+    if "capture" in PARTS:
+        res.update(check_capture(models, params, key, clips, mesh, off, lm))
+    if "ppo" in PARTS:
+        res.update(check_ppo())
+    return res
+
+
+def check_sampler(models, params, key, host, sharded, mesh):
+    """Max |one device - N devices| of the kinematic sampler on the first window of every clip."""
     from mjxmocap.models import vae as vaelib
 
     _, encode, _ = vaelib.make_vae(models.vae_cfg)
@@ -73,12 +86,14 @@ def main():
         mu, sigma = encode(params["vae"], feats)
         return sampler(params["denoiser"], key, mu, sigma, feats)[0]
 
-    one = jax.tree.map(np.asarray, jax.jit(sample)(params, key, kp, cf, cam))
-    many = parallel.to_host(parallel.shard_batched(sample, mesh, batched=(2, 3, 4))(params, key, kpN, cfN, camN))
-    res["sampler_max_abs_diff"] = diff(one, many[: len(kp)])
+    one = jax.tree.map(np.asarray, jax.jit(sample)(params, key, *host))
+    many = parallel.to_host(parallel.shard_batched(sample, mesh, batched=(2, 3, 4))(params, key, *sharded))
+    return diff(one, many[: len(host[0])])
 
-    # -- the whole capture, sharded: row 0 = capture_case, the other rows other held-out clips
-    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+def check_capture(models, params, key, clips, mesh, off, lm):
+    """The whole capture, sharded: row 0 = capture_case, the other rows other held-out clips."""
+    res = {}
     from capture_case import STRIDE, capture_case
     from capture_case import T as T_CASE
 
@@ -102,14 +117,18 @@ def main():
     many = parallel.to_host(outN)
     res["capture_rows_finite"] = bool(all(np.all(np.isfinite(np.asarray(v, np.float32))) for v in many.values()))
     np.savez(os.path.join(os.path.dirname(OUT), "capture_row0.npz"), **{k: np.asarray(v[0]) for k, v in many.items()})
+    return res
 
-    # -- Brax PPO over N devices (tiny toy task from test_physics_train)
+
+def check_ppo():
+    """Brax PPO over N devices (tiny toy task from test_physics_train)."""
     import tempfile
 
     from test_physics_train import Reach, _cfg
 
     from mjxmocap.physics import train
 
+    res = {}
     cfg = _cfg()
     with tempfile.TemporaryDirectory() as d:
         _, summary = train.train(cfg, d, env=Reach(), log=lambda *_: None)

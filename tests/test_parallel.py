@@ -54,16 +54,28 @@ def test_training_device_split_errors():
 
 
 # -- 1 vs 4 devices in a subprocess (the device count is fixed when jax starts) ------------
-@pytest.fixture(scope="module")
-def four_devices(tmp_path_factory):
+def _run_four_devices(tmp_path_factory, parts: str) -> dict:
     out = tmp_path_factory.mktemp("md") / "md.json"
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    r = subprocess.run([sys.executable, os.path.join(HERE, "multidevice_check.py"), "4", str(out)],
+    r = subprocess.run([sys.executable, os.path.join(HERE, "multidevice_check.py"), "4", str(out), parts],
                        env=env, capture_output=True, text=True, timeout=1500)  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:]
     res = json.loads(out.read_text())
-    res["capture_row0"] = dict(np.load(out.parent / "capture_row0.npz"))
+    if "capture" in parts:
+        res["capture_row0"] = dict(np.load(out.parent / "capture_row0.npz"))
     return res
+
+
+@pytest.fixture(scope="module")
+def four_devices(tmp_path_factory):
+    """The kinematic sampler and Brax PPO over 4 devices (minutes: small programs)."""
+    return _run_four_devices(tmp_path_factory, "sampler,ppo")
+
+
+@pytest.fixture(scope="module")
+def four_devices_capture(tmp_path_factory):
+    """The whole capture sharded over 4 devices: a capture compile of its own (about 10 min on 2 cores)."""
+    return _run_four_devices(tmp_path_factory, "capture")
 
 
 @pytest.mark.slow
@@ -73,9 +85,9 @@ def test_sharded_sampler_equals_one_device(four_devices):
     assert four_devices["sampler_max_abs_diff"] < 1e-4
 
 
-@pytest.mark.slow
-def test_sharded_capture_matches_one_device(four_devices, shipped_capture):
-    r = four_devices
+@pytest.mark.expensive
+def test_sharded_capture_matches_one_device(four_devices_capture, shipped_capture):
+    r = four_devices_capture
     assert r["capture_shards"] == 4 and r["capture_out_sharding"] == "P('batch',)"
     assert r["capture_rows_finite"]
     # Row 0 of the 4-device batch against the same clip captured alone, on one device, in the
