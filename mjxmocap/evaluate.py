@@ -19,7 +19,9 @@ with undetected frames, which are left out of every metric. Per mode it
 prints the paper's table (Table 1 / ablation columns):
 
 - ``sim``: the simulated output (what the capture returns): MPJPE,
-  PA-MPJPE, PCK@150, e_s, sigma_s, e_fz (mm), success (clips whose
+  PA-MPJPE, PCK@150, e_s, sigma_s, e_s_tracked (e_s over the frame pairs
+  the simulation stepped through, so without the jumps where a failed
+  frame was reset onto the reference), e_fz (mm), success (clips whose
   tracking never failed, and share of frames tracked), penetration,
   floating, foot sliding;
 - ``kin``: the final kinematic estimate (before the last tracking).
@@ -52,8 +54,8 @@ from mjxmocap.eval import metrics as M  # noqa: E402
 from mjxmocap.vision import features as feat  # noqa: E402
 
 REPO = P.REPO
-COLUMNS = ("mpjpe_mm", "pa_mpjpe_mm", "pck150", "e_s_mm", "sigma_s_mm", "e_fz_mm", "success_clips", "success_frames",
-           "penetration_mm", "floating_mm", "foot_sliding_mm")  # fmt: skip
+COLUMNS = ("mpjpe_mm", "pa_mpjpe_mm", "pck150", "e_s_mm", "sigma_s_mm", "e_s_tracked_mm", "e_fz_mm", "success_clips",
+           "success_frames", "penetration_mm", "floating_mm", "foot_sliding_mm")  # fmt: skip
 
 
 def select_bank_clips(names=None) -> list[tuple[int, object, dict]]:
@@ -173,7 +175,10 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
                 row[tag] = {k: float(v) for k, v in mm.items()}
             ok = o["success"].astype(bool)
             sole = o["sole_height"].min(-1)
+            # e_s over the frame pairs the simulation stepped through: without the jumps of reset frames
+            e_s_tracked = M.speed_error(jnp.asarray(sim_w), jnp.asarray(c["gt"]), jnp.asarray(ok))[0]
             row["sim"].update(success_clips=float(ok.all()), success_frames=float(ok.mean()),
+                              e_s_tracked_mm=float(e_s_tracked),
                               penetration_mm=float(1000 * np.maximum(-sole, 0).mean()),
                               floating_mm=float(1000 * np.maximum(sole[o["contacts"].any(-1)], 0).mean())
                               if o["contacts"].any() else float("nan"))  # fmt: skip

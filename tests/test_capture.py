@@ -341,4 +341,10 @@ def test_evaluate_on_two_bank_clips(tmp_path, shipped_capture):
         assert all(np.isfinite(o[k]) for k in ("mpjpe_mm", "pa_mpjpe_mm", "e_s_mm"))
         # a held-out clip captured from synthetic detections: within a body size of the truth
         assert 20.0 < o["pa_mpjpe_mm"] < 250.0
-    assert 0.0 <= r["overall"]["sim"]["success_frames"] <= 1.0
+    sim = r["overall"]["sim"]
+    assert 0.0 <= sim["success_frames"] <= 1.0
+    # e_s over the pairs of tracked frames: e_s itself for a clip that no frame of was reset
+    assert np.isfinite(sim["e_s_tracked_mm"]) and 0.0 < sim["e_s_tracked_mm"]
+    for c in r["clips"]:
+        if c["sim"]["success_frames"] == 1.0:
+            assert c["sim"]["e_s_tracked_mm"] == pytest.approx(c["sim"]["e_s_mm"], rel=1e-5)

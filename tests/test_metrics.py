@@ -156,6 +156,21 @@ def test_speed_error_constant_speed_shift():
     np.testing.assert_allclose(M.speed_error(pred1, gt), [5.0, 5.0], atol=1e-3)
 
 
+def test_speed_error_mask_leaves_out_pairs_with_a_masked_frame():
+    # 10 mm per frame along x, with a 0.4 m jump onto frame 3 (a reset, as the
+    # capture flags it): the two pairs that touch frame 3 hold the jump.
+    x = jnp.arange(6.0) * 0.010
+    x = x.at[3:].add(0.4)
+    pred = jnp.stack([x, 0 * x, 0 * x], -1)[:, None, :]
+    gt = jnp.stack([jnp.arange(6.0) * 0.010, 0 * x, 0 * x], -1)[:, None, :]
+    assert float(M.speed_error(pred, gt)[0]) > 50.0  # 400 mm over 5 pairs
+    ok = jnp.array([True, True, True, False, True, True])
+    # pairs (0,1), (1,2), (4,5) count; (3,4) also holds no jump but touches the flagged frame
+    np.testing.assert_allclose(M.speed_error(pred, gt, ok)[0], 0.0, atol=1e-3)
+    ok_all = jnp.ones(6, bool)
+    np.testing.assert_allclose(M.speed_error(pred, gt, ok_all), M.speed_error(pred, gt), rtol=1e-6)
+
+
 def test_foot_height_error():
     gt = jnp.zeros((1, 3, 3))
     # Feet (0, 1) off by +20 and -40 mm vertically, joint 2 by 1 m (not a foot),
