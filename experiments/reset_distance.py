@@ -71,9 +71,9 @@ def plot(res: dict, path: str) -> None:
     runs = res["runs"].values()
     modes = sorted({r["mode"] for r in runs})
     seeds = sorted({r["seed"] for r in runs})
-    panels = (("w_mpjpe_mm", "world MPJPE (mm)"), ("e_s_mm", "e_s, all pairs (mm / frame)"),
+    panels = (("mpjpe_mm", "MPJPE (mm)"), ("pa_mpjpe_mm", "PA-MPJPE (mm)"), ("e_s_mm", "e_s, all pairs (mm / frame)"),
               ("e_s_tracked_mm", "e_s, tracked pairs (mm / frame)"), ("success_frames", "frames tracked"))  # fmt: skip
-    fig, ax = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.4))
+    fig, ax = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 3.4))
     for a, (f, title) in zip(ax, panels, strict=True):
         for mode in modes:
             for s in seeds:
