@@ -218,6 +218,8 @@ def main(argv=None) -> int:
     ap.add_argument("--hypotheses", type=int, default=1, help="captures per window, best kept (cost ~x H)")
     ap.add_argument("--smooth", type=float, default=P.default_config().smooth_sigma,
                     help="Gaussian sigma (frames) on each estimate before tracking (0 = off)")
+    ap.add_argument("--reset-distance", type=float, default=P.default_config().fail_distance,
+                    help="m, mean body distance at which a frame fails and the humanoid is re-initialised")
     ap.add_argument("--max-frames", type=int, default=300, help="per clip (0 = whole clips)")
     ap.add_argument("--max-clips", type=int, default=0)
     ap.add_argument("--clips", default="", help="comma-separated held-out clip names (bank dataset; default all)")
@@ -241,6 +243,8 @@ def main(argv=None) -> int:
             raise ValueError(f"--hypotheses must be >= 1, got {a.hypotheses}")
         if a.smooth < 0:
             raise ValueError(f"--smooth must be >= 0, got {a.smooth}")
+        if not a.reset_distance > 0:
+            raise ValueError(f"--reset-distance must be > 0 (metres), got {a.reset_distance}")
         for m in modes:
             if m not in P.MODES:
                 raise ValueError(f"--modes: {m!r} is not one of {P.MODES}")
@@ -267,7 +271,7 @@ def main(argv=None) -> int:
     for mode in modes:
         cfg = P.default_config().copy_and_resolve_references()
         cfg.mode, cfg.num_steps, cfg.physics_steps = mode, a.steps, a.physics_steps
-        cfg.hypotheses, cfg.smooth_sigma = a.hypotheses, a.smooth
+        cfg.hypotheses, cfg.smooth_sigma, cfg.fail_distance = a.hypotheses, a.smooth, a.reset_distance
         results[mode] = evaluate_mode(models, params, clips, cfg, a.batch, a.seed, mesh=mesh)
     print(format_table(results))
     out = a.out or os.path.join(REPO, "experiments", "results", f"capture_eval_{a.dataset}.json")
@@ -277,7 +281,7 @@ def main(argv=None) -> int:
            "weights": {k: os.path.relpath(v, REPO) for k, v in models.paths.items()},
            "camera": "true camera (synthetic)" if a.dataset == "bank" else "dataset cameras",
            "helper_forces": "none", "steps": a.steps, "physics_steps": a.physics_steps,
-           "hypotheses": a.hypotheses, "smooth_sigma": a.smooth,
+           "hypotheses": a.hypotheses, "smooth_sigma": a.smooth, "reset_distance_m": a.reset_distance,
            "modes": results}  # fmt: skip
     os.makedirs(os.path.dirname(out), exist_ok=True)
     with open(out, "w") as f:

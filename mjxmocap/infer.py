@@ -150,6 +150,8 @@ def run(args, log=print) -> dict:
     cfg.hypotheses = args.hypotheses
     if args.smooth is not None:
         cfg.smooth_sigma = args.smooth
+    if args.reset_distance is not None:
+        cfg.fail_distance = args.reset_distance
     W, S = models.window, int(cfg.stride)
     kp2d, conf = np.asarray(det30.kp2d, np.float32), np.asarray(det30.conf, np.float32)
     kpw, cfw = P.window_batch(kp2d, conf, W, S, P.padded_windows(len(kp2d), W, S))
@@ -254,6 +256,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--smooth", type=float, default=None,
                     help="Gaussian sigma (frames) of the filter on each estimate before tracking "
                          "(0 = off; default: the capture config's smooth_sigma)")
+    ap.add_argument("--reset-distance", type=float, default=None,
+                    help="m, mean body distance to the estimate at which a frame fails and the humanoid is "
+                         "re-initialised there (default: the capture config's fail_distance, 0.2)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--vae", help="VAE weights (default: assets/weights.json)")
     ap.add_argument("--denoiser", help="denoiser weights")
@@ -278,6 +283,8 @@ def main(argv=None) -> int:
             raise InputError(f"--hypotheses must be >= 1, got {args.hypotheses}")
         if args.smooth is not None and args.smooth < 0:
             raise InputError(f"--smooth must be >= 0, got {args.smooth}")
+        if args.reset_distance is not None and not args.reset_distance > 0:
+            raise InputError(f"--reset-distance must be > 0 (metres), got {args.reset_distance}")
         if not 0 <= args.physics_steps < args.steps:
             raise InputError(f"--physics-steps must be in [0, --steps), got {args.physics_steps} with {args.steps}")
         run(args)

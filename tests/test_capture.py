@@ -283,6 +283,8 @@ def test_infer_cli_errors(tmp_path, capsys):
     assert "--hypotheses" in capsys.readouterr().err
     assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--smooth", "-1"]) == 2
     assert "--smooth" in capsys.readouterr().err
+    assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--reset-distance", "0"]) == 2
+    assert "--reset-distance must be > 0" in capsys.readouterr().err
 
 
 def test_compile_cache_keeps_the_folder_jax_already_uses(tmp_path, monkeypatch):
@@ -318,6 +320,8 @@ def test_evaluate_cli_errors(capsys):
     assert "--hypotheses" in capsys.readouterr().err
     assert evaluate.main(["--smooth", "-1"]) == 2
     assert "--smooth" in capsys.readouterr().err
+    assert evaluate.main(["--reset-distance", "-0.1"]) == 2
+    assert "--reset-distance must be > 0" in capsys.readouterr().err
 
 
 @pytest.mark.slow

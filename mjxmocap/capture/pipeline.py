@@ -88,7 +88,13 @@ def default_config() -> ml_collections.ConfigDict:
     c.physics_steps = 2  # s: physics at the last s steps (t < 0.4 T)
     c.stride = 32  # frames between window starts (window length = the VAE's)
     c.deterministic = False  # DDIM-style re-noising instead of fresh VAE noise
-    c.fail_distance = 0.5  # m, mean body distance: tracking failed (UHC/PHC rule)
+    # m, mean body distance to the estimate above which a frame has failed and, with
+    # reset_on_fail, the humanoid is put back onto the estimate there (a jump in the output:
+    # the further it drifted, the bigger). 0.2, not the UHC/PHC judge's 0.5: side by side over
+    # two seeds (experiments/results/reset_distance.json) 0.5 -> 0.2 cut MPJPE 150 -> 115 mm,
+    # PA-MPJPE 79 -> 70, e_s 43 -> 30 and sigma_s 92 -> 49, and re-initialised 9.4 % of frames
+    # instead of 4.5 %. "Frames tracked" is judged by this distance, so 0.2 is a stricter judge.
+    c.fail_distance = 0.2
     c.reset_on_fail = True
     # Foot contacts of the output: "sim", the simulator's sole-floor contacts
     # (the height rule on frames it did not just step), or "height", a sole
