@@ -1,11 +1,14 @@
-"""Shared by the kinematic experiments: held-out lifting windows in batches, and the result file.
+"""Shared by the experiments: held-out lifting windows in batches, capture sweeps, the result file.
 
 ``heldout_windows(stride, batch)`` loads the shipped VAE and denoiser and
 the held-out windows (not mirrored) with their synthetic-detection batch
 function; ``batches(ctx, seed)`` yields (batch, key) with the same draws for
 every variant, the last batch padded with repeats of the last window (keep
-the first ``ctx.n`` rows). ``write_result`` adds the command, machine,
-weights and wall time, writes the JSON and a plot beside it (.png).
+the first ``ctx.n`` rows). ``capture_sweep`` runs ``mjxmocap.evaluate``'s
+bank table for every (seed, mode, value of one capture config field).
+``parse_list`` reads a comma-separated option. ``write_result`` adds the
+command, machine, weights and wall time, writes the JSON and a plot beside
+it (.png).
 """
 
 from __future__ import annotations
@@ -52,6 +55,38 @@ def batches(ctx: SimpleNamespace, seed: int = 7):
         kb = jax.random.fold_in(key, i)
         b = ctx.batch_fn(ctx.data, kb, jnp.asarray(ctx.starts[i : i + ctx.batch]))
         yield b, jax.random.fold_in(kb, 1)  # the same draws for every variant
+
+
+def parse_list(text: str, conv=str) -> list:
+    """``"0,1.5"`` -> [conv("0"), conv("1.5")]; empty items are dropped (ValueError from conv)."""
+    return [conv(t) for t in text.split(",") if t]
+
+
+def capture_sweep(field: str, label: str, values, modes, seeds, max_frames: int = 300, batch: int = 16) -> dict:
+    """``mjxmocap.evaluate``'s bank table for every (seed, mode, value of ``config.<field>``).
+
+    A seed draws the observations and the capture's key. Returns {"runs":
+    {"seed=S/MODE/LABEL=V": {seed, mode, LABEL: V, overall, clips, wall_s}},
+    "clips", "frames"}.
+    """
+    from mjxmocap import evaluate as capeval
+
+    models, params = P.load_models(**P.default_model_paths())
+    out = {"runs": {}}
+    for seed in seeds:
+        clips = capeval.bank_clips(models, max_frames, seed)
+        out.update(clips=[c["name"] for c in clips], frames=int(sum(len(c["kp2d"]) for c in clips)))
+        for mode in modes:
+            for v in values:
+                cfg = P.default_config().copy_and_resolve_references()
+                cfg.mode = mode
+                cfg[field] = float(v)
+                t = time.time()
+                r = capeval.evaluate_mode(models, params, clips, cfg, batch, seed)
+                out["runs"][f"seed={seed}/{mode}/{label}={v}"] = {
+                    "seed": seed, "mode": mode, label: float(v), "overall": r["overall"], "clips": r["clips"],
+                    "wall_s": time.time() - t}  # fmt: skip
+    return out
 
 
 def write_result(res: dict, out: str, module: str, argv, t0: float, plot) -> None:

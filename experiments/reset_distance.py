@@ -32,27 +32,15 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from experiments import _heldout as H  # noqa: E402
-from mjxmocap import evaluate as capeval  # noqa: E402
 from mjxmocap.capture import pipeline as P  # noqa: E402
 
 FIGS = ("mpjpe_mm", "pa_mpjpe_mm", "w_mpjpe_mm", "e_s_mm", "e_s_tracked_mm", "foot_sliding_mm", "success_frames")
 
 
 def run(distances, seeds, modes, max_frames: int = 300, batch: int = 16) -> dict:
-    models, params = P.load_models(**P.default_model_paths())
-    out = {"runs": {}}
-    for seed in seeds:
-        clips = capeval.bank_clips(models, max_frames, seed)
-        out.update(clips=[c["name"] for c in clips], frames=int(sum(len(c["kp2d"]) for c in clips)))
-        for mode in modes:
-            for d in distances:
-                cfg = P.default_config().copy_and_resolve_references()
-                cfg.mode, cfg.fail_distance = mode, float(d)
-                t = time.time()
-                r = capeval.evaluate_mode(models, params, clips, cfg, batch, seed)
-                out["runs"][f"seed={seed}/{mode}/distance={d}"] = {
-                    "seed": seed, "mode": mode, "fail_distance_m": float(d), "overall": r["overall"],
-                    "clips": r["clips"], "wall_s": time.time() - t}  # fmt: skip
+    out = H.capture_sweep("fail_distance", "distance", distances, modes, seeds, max_frames, batch)
+    for r in out["runs"].values():
+        r["fail_distance_m"] = r.pop("distance")
     # means over the seeds, per (mode, distance)
     out["mean_over_seeds"] = {}
     for mode in modes:
@@ -97,9 +85,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="experiments/results/reset_distance.json")
     a = ap.parse_args(argv)
     try:
-        dist = [float(s) for s in a.distances.split(",") if s]
-        modes = [m for m in a.modes.split(",") if m]
-        seeds = [int(s) for s in a.seeds.split(",") if s]
+        dist, modes, seeds = H.parse_list(a.distances, float), H.parse_list(a.modes), H.parse_list(a.seeds, int)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -75,21 +75,7 @@ def kinematic_windows(sigmas, stride: int = 24, batch: int = 64, seed: int = 7) 
 
 def capture_bank(sigmas, modes, seeds, max_frames: int = 300, batch: int = 16) -> dict:
     """``mjxmocap.evaluate``'s bank table for every (seed, mode, sigma); a seed draws the observations and the key."""
-    models, params = P.load_models(**P.default_model_paths())
-    out = {"runs": {}}
-    for seed in seeds:
-        clips = capeval.bank_clips(models, max_frames, seed)
-        out.update(clips=[c["name"] for c in clips], frames=int(sum(len(c["kp2d"]) for c in clips)))
-        for mode in modes:
-            for s in sigmas:
-                cfg = P.default_config().copy_and_resolve_references()
-                cfg.mode, cfg.smooth_sigma = mode, float(s)
-                t = time.time()
-                r = capeval.evaluate_mode(models, params, clips, cfg, batch, seed)
-                out["runs"][f"seed={seed}/{mode}/sigma={s}"] = {
-                    "seed": seed, "mode": mode, "sigma": float(s), "overall": r["overall"], "clips": r["clips"],
-                    "wall_s": time.time() - t}  # fmt: skip
-    return out
+    return H.capture_sweep("smooth_sigma", "sigma", sigmas, modes, seeds, max_frames, batch)
 
 
 def plot(res: dict, path: str) -> None:
@@ -123,10 +109,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="experiments/results/smooth_reference.json")
     a = ap.parse_args(argv)
     try:
-        sig = [float(s) for s in a.sigmas.split(",") if s]
-        csig = [float(s) for s in a.capture_sigmas.split(",") if s]
-        modes = [m for m in a.modes.split(",") if m]
-        seeds = [int(s) for s in a.seeds.split(",") if s]
+        sig, csig = H.parse_list(a.sigmas, float), H.parse_list(a.capture_sigmas, float)
+        modes, seeds = H.parse_list(a.modes), H.parse_list(a.seeds, int)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
