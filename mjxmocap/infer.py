@@ -258,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "(0 = off; default: the capture config's smooth_sigma)")
     ap.add_argument("--reset-distance", type=float, default=None,
                     help="m, mean body distance to the estimate at which a frame fails and the humanoid is "
-                         "re-initialised there (default: the capture config's fail_distance, 0.2)")
+                         "re-initialised there (default: the capture config's fail_distance)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--vae", help="VAE weights (default: assets/weights.json)")
     ap.add_argument("--denoiser", help="denoiser weights")

@@ -12,13 +12,13 @@ Start state: the reference's first frame (qpos, qvel), or a carried state
 
 Failure handling (METHOD_NOTES step 4): a frame counts as failed when the
 mean body distance to the reference exceeds ``fail_distance`` or the state
-is not finite. UHC / PHC judge success at 0.5 m; the capture resets at
-0.2 m by default (``pipeline.default_config``): more resets, but smaller
-jumps and an output nearer the estimate, measured better in pose and
-smoothness (experiments/results/reset_distance.json). With ``reset_on_fail`` the humanoid
-is then re-initialised on the reference at that frame (PhysDiff's reset), so
-one fall does not ruin the rest of the window; the frame is flagged
-(``success`` False) and the capture step zeroes its gradient condition.
+is not finite. With ``reset_on_fail`` the humanoid is then re-initialised
+on the reference at that frame (PhysDiff's reset), so one fall does not
+ruin the rest of the window; the frame is flagged (``success`` False) and
+the capture step zeroes its gradient condition. UHC / PHC judge success at
+0.5 m; the capture resets at 0.2 m by default (``pipeline.default_config``):
+more resets, but smaller jumps and an output nearer the estimate, measured
+better in pose and smoothness (experiments/results/reset_distance.json).
 
 Contacts (``contacts="sim"``, the default): a foot is in contact when the
 simulator has one of its sole boxes touching the floor at that frame (a
