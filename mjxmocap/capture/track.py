@@ -78,7 +78,7 @@ class Tracked:
     sole_height: jax.Array  # [W, 2] m, lowest sole point per foot
 
 
-def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_distance: float = 0.5,
+def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_distance: float,
                  reset_on_fail: bool = True, contact_height: float = 0.03, contacts: str = "sim",
                  save_frame: int = -1):  # fmt: skip
     """``(init_start, track)`` for one window (see module doc).
