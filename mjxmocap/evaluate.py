@@ -179,8 +179,6 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
             e_s_tracked = M.speed_error(jnp.asarray(sim_w), jnp.asarray(c["gt"]), jnp.asarray(ok))[0]
             row["sim"].update(success_clips=float(ok.all()), success_frames=float(ok.mean()),
                               e_s_tracked_mm=float(e_s_tracked),
-                              reanchored_frames=float(o["reanchored"].mean()),
-                              offset_mm=float(1000 * np.linalg.norm(o["offset"], axis=-1).mean()),
                               penetration_mm=float(1000 * np.maximum(-sole, 0).mean()),
                               floating_mm=float(1000 * np.maximum(sole[o["contacts"].any(-1)], 0).mean())
                               if o["contacts"].any() else float("nan"))  # fmt: skip

@@ -211,42 +211,6 @@ def test_sim_foot_contacts_read_the_sole_floor_pairs():
     assert contacts(none + [(4, 8, -0.01)]) == [False, False]  # the feet touch each other, not the floor
 
 
-
-def test_anchor_update_shifts_a_drifted_pose_and_resets_a_lost_one():
-    from mjxmocap.capture import track as tracklib
-
-    rng = np.random.default_rng(0)
-    ref = jnp.asarray(rng.normal(size=(24, 3)) * 0.3 + np.array([1.0, 2.0, 0.9]))
-    pose_err = jnp.asarray(rng.normal(size=(24, 3)) * 0.02)
-    kw = dict(fail_distance=0.2, reanchor_max=0.5, reanchor_speed=0.01, reanchor_pose=0.1)
-    static = ("fin", *kw)
-    judge = jax.jit(lambda p, o, fin=True, **k: tracklib.anchor_update(p, ref, o, jnp.asarray(fin), **{**kw, **k}),
-                    static_argnames=static)  # fmt: skip
-    zero = jnp.zeros(2)
-    # on the reference: holds, no re-anchor, the zero shift stays zero
-    held, re, off, dist = judge(ref + pose_err, zero)
-    assert bool(held) and not bool(re) and np.allclose(off, 0) and float(dist) < 0.05
-    # the pose held but the whole body 0.3 m to the side: re-anchored onto the pelvis, then eased by 1 cm
-    side = jnp.array([0.24, -0.18, 0.0])  # 0.3 m
-    held, re, off, dist = judge(ref + pose_err + side, zero)
-    cand = np.asarray(side[:2] + pose_err[0, :2])
-    assert bool(held) and bool(re) and float(dist) > 0.2
-    np.testing.assert_allclose(off, cand * (1 - 0.01 / np.linalg.norm(cand)), atol=1e-6)
-    # the same drift followed with that shift already in place: holds without a re-anchor, shift eases
-    held, re, off2, _ = judge(ref + pose_err + side, off)
-    assert bool(held) and not bool(re)
-    np.testing.assert_allclose(np.linalg.norm(off2), np.linalg.norm(off) - 0.01, atol=1e-6)
-    # off: the same drift fails and asks for a reset (zero shift)
-    held, re, off, _ = judge(ref + pose_err + side, zero, reanchor_max=0.0)
-    assert not bool(held) and not bool(re) and np.allclose(off, 0)
-    # a drift beyond reanchor_max, a lost pose (pelvis on the reference, limbs 0.3 m off) and a NaN state reset
-    for pos, fin in ((ref + pose_err + 2 * side, True), (ref.at[1:].add(0.3), True), (ref + pose_err, False)):
-        held, re, off, _ = judge(pos, zero, fin)
-        assert not bool(held) and not bool(re) and np.allclose(off, 0)
-    # a shift smaller than one step eases to exactly zero
-    held, re, off, _ = judge(ref + pose_err, jnp.array([0.004, 0.003]))
-    assert bool(held) and np.allclose(off, 0)
-
 def test_select_hypothesis_prefers_fewest_failures_then_lowest_loss():
     ok = np.ones((3, 3, 5), bool)
     ok[0, 0, 2] = False  # clip 0: hypothesis 0 fails once, 1 and 2 hold; 2 reprojects better

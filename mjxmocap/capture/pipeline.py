@@ -96,13 +96,6 @@ def default_config() -> ml_collections.ConfigDict:
     # instead of 4.5 %. "Frames tracked" is judged by this distance, so 0.2 is a stricter judge.
     c.fail_distance = 0.2
     c.reset_on_fail = True
-    # Re-anchoring (capture.track): a failed frame whose pose still holds once the reference is
-    # shifted sideways onto the humanoid (a flat floor makes that shift invisible to the physics)
-    # keeps the simulation going instead of a reset (a jump). reanchor_max (m) caps the shift
-    # (0 = off: every failure resets); the shift eases back by reanchor_speed (m) per frame.
-    c.reanchor_max = 0.0
-    c.reanchor_speed = 0.01
-    c.reanchor_pose = 0.1  # m, mean body distance to the shifted reference a re-anchored pose must be within
     # Foot contacts of the output: "sim", the simulator's sole-floor contacts
     # (the height rule on frames it did not just step), or "height", a sole
     # within contact_height of the floor (capture.track).
@@ -311,8 +304,7 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
     leading [B] axis on every field (world frame: floor z = 0, z up).
     Returns arrays with leading [B, NW, W]: ``x_kin`` (final kinematic
     camera-frame motion), ``x_sim`` (the tracked motion, same layout),
-    ``qpos``, ``joints`` (simulated, world), ``success``, ``reanchored``,
-    ``offset`` [.., 2] (m, see ``capture.track``), ``contacts``,
+    ``qpos``, ``joints`` (simulated, world), ``success``, ``contacts``,
     ``sole_height``, ``loss_2d`` [B, NW] (reprojection loss of the
     simulated landmarks) and ``hypothesis`` [B, NW] (the index kept, 0
     when ``config.hypotheses`` is 1).
@@ -327,8 +319,6 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
     S = int(c.stride)
     init_start, track = tracklib.make_tracker(models.policy_cfg, spec, models.obs_size, models.action_size,
                                               fail_distance=c.fail_distance, reset_on_fail=c.reset_on_fail,
-                                              reanchor_max=c.reanchor_max, reanchor_speed=c.reanchor_speed,
-                                              reanchor_pose=c.reanchor_pose,
                                               contact_height=c.contact_height, contacts=c.contacts,
                                               save_frame=S)  # fmt: skip
     fps = float(models.policy_cfg.env.control_hz)
@@ -381,8 +371,7 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
                 use_gradient=c.mode == "full",
             )  # fmt: skip
         out = {"x_kin": x_kin, "x_sim": x_sim, "qpos": tr.qpos, "joints": tr.body_pos, "success": tr.success,
-               "reanchored": tr.reanchored, "offset": tr.offset, "contacts": tr.contacts,
-               "sole_height": tr.sole_height, "loss_2d": loss}  # fmt: skip
+               "contacts": tr.contacts, "sole_height": tr.sole_height, "loss_2d": loss}  # fmt: skip
         if H == 1:
             return {**out, "hypothesis": jnp.zeros((B0,), jnp.int32)}, nxt
         (out, nxt), best = keep_hypotheses((out, nxt), tr.success, loss, H)
