@@ -110,30 +110,11 @@ def load_vae(path: str) -> tuple[ml_collections.ConfigDict, dict]:
 
 
 def make_batch_fn(cfg: ml_collections.ConfigDict, offsets, landmark_offsets, batch: int) -> Callable:
-    """batch_fn(data, key, starts=None) -> synthetic batch: feats, x, kp2d (noisy), kp2d_clean, conf, camera."""
-    T = int(cfg.model.window)
-    obs = cfg.obs
+    """batch_fn(data, key, starts=None) -> synthetic batch: feats, x, kp2d (noisy), kp2d_clean, conf, camera.
 
-    def one(key, root_trans, rot6d):
-        s = syn.synthesize(key, root_trans, rot6d, offsets, landmark_offsets, obs)
-        return {
-            "feats": feat.make_features(s.kp2d, s.conf, s.camera),
-            "x": s.x,
-            "kp2d": s.kp2d,
-            "kp2d_clean": s.kp2d_clean,
-            "conf": s.conf,
-            "camera": s.camera,
-        }
-
-    def batch_fn(data: tv.WindowData, key: jax.Array, starts=None):
-        ki, ks = jax.random.split(key)
-        if starts is None:
-            starts = data.starts[jax.random.randint(ki, (batch,), 0, data.starts.shape[0])]
-        rt = jax.vmap(lambda s: jax.lax.dynamic_slice_in_dim(data.root_trans, s, T))(starts)
-        r6 = jax.vmap(lambda s: jax.lax.dynamic_slice_in_dim(data.rot6d, s, T))(starts)
-        return jax.vmap(one)(jax.random.split(ks, starts.shape[0]), rt, r6)
-
-    return batch_fn
+    The VAE's batches (``train_vae.make_batch_fn``) with the noisy detections as ``kp2d``.
+    """
+    return tv.make_batch_fn(cfg, offsets, landmark_offsets, batch, detections=True)
 
 
 def box_px(batch) -> jax.Array:

@@ -108,8 +108,16 @@ def load_windows(cfg: ml_collections.ConfigDict, split: str = "train", mirror: b
     return window_data(clips, cfg.model.window, stride), shape
 
 
-def make_batch_fn(cfg: ml_collections.ConfigDict, offsets, landmark_offsets, batch: int) -> Callable:
-    """batch_fn(data, key) -> dict of a synthetic batch (pure; jit inside the step)."""
+def make_batch_fn(cfg: ml_collections.ConfigDict, offsets, landmark_offsets, batch: int, *,
+                  detections: bool = False) -> Callable:  # fmt: skip
+    """batch_fn(data, key, starts=None) -> dict of a synthetic batch (pure; jit inside the step).
+
+    Keys: feats, x, kp2d, kp2d_clean, conf, camera, root_trans_world. ``kp2d``
+    is the clean projection (the VAE's reprojection target) or, with
+    ``detections``, the noisy synthetic detections (the denoiser's
+    projection-gradient input); ``kp2d_clean`` is always the clean one.
+    ``starts`` picks the windows (default: ``batch`` random ones).
+    """
     T = int(cfg.model.window)
     obs = cfg.obs
 
@@ -118,7 +126,8 @@ def make_batch_fn(cfg: ml_collections.ConfigDict, offsets, landmark_offsets, bat
         return {
             "feats": feat.make_features(s.kp2d, s.conf, s.camera),
             "x": s.x,
-            "kp2d": s.kp2d_clean,
+            "kp2d": s.kp2d if detections else s.kp2d_clean,
+            "kp2d_clean": s.kp2d_clean,
             "conf": s.conf,
             "camera": s.camera,
         }
