@@ -321,6 +321,22 @@ def test_overlay_draws_the_projection(tmp_path):
     assert abs(dot[1, 1] - dot[1, 2]) < 15  # frame 1: no detection there, grey
 
 
+def test_video_writer_probe_prints_nothing_and_stderr_comes_back(tmp_path, capfd):
+    from mjxmocap.export import _video as vid
+
+    writer, fourcc = vid.open_writer(tmp_path / "v.mp4", 30.0, 64, 48)
+    for k in range(3):
+        vid.write_frame(writer, np.full((48, 64, 3), 60 * k, np.uint8))
+    writer.release()
+    # FFmpeg's encoder-probe errors (a failed H.264 open) are silenced, at the descriptor level
+    assert fourcc in vid.FOURCCS and capfd.readouterr().err == ""
+    assert _frames(tmp_path / "v.mp4").shape == (3, 48, 64, 3)
+    import os
+
+    os.write(2, b"after\n")  # descriptor 2 is the caller's again
+    assert capfd.readouterr().err == "after\n"
+
+
 def test_overlay_dot_opacity_follows_confidence():
     frame = np.zeros((H, W, 3), np.uint8)
     kp = np.full((sk.NUM_LANDMARKS, 2), np.nan)

@@ -18,6 +18,20 @@ def _bodies(seed=0):
     return pos, rot
 
 
+def test_mjx_warp_notices_are_dropped_and_other_output_kept():
+    import subprocess
+    import sys
+
+    from mjxmocap import _quiet_mjx as q
+
+    text = "Failed to import warp: No module named 'warp'\nkept\nFailed to import mujoco_warp: x\nalso kept"
+    assert q.drop_notices(text) == "kept\nalso kept"
+    # a fresh process that reaches MJX through both packages (and brax) prints nothing on import
+    code = "import mjxmocap.physics.env, mjxmocap.capture.track, brax.envs.base; print('imported')"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out == "imported\n"
+
+
 def test_reward_perfect_tracking_scores_the_maximum():
     w = envlib.default_config().reward
     pos, rot = _bodies()

@@ -7,6 +7,9 @@ VLC, ffplay, Blender and most desktop players, but not in every browser.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
 from pathlib import Path
 
 import cv2
@@ -15,16 +18,37 @@ import numpy as np
 FOURCCS = ("avc1", "mp4v")
 
 
+@contextlib.contextmanager
+def _silent_stderr():
+    """Send file descriptor 2 to /dev/null for the block (C libraries' messages too), then restore it.
+
+    FFmpeg prints its own encoder-probe errors (e.g. "[h264_v4l2m2m] Could not
+    find a valid device") straight to stderr, past OpenCV's log level.
+    """
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 def open_writer(path, fps: float, width: int, height: int) -> tuple[cv2.VideoWriter, str]:
     """An opened ``cv2.VideoWriter`` for BGR uint8 frames [height, width, 3] and the fourcc it uses."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     level = cv2.utils.logging.getLogLevel()
     for fourcc in FOURCCS:
-        # A failed 'avc1' open logs errors; it is expected on builds without H.264.
+        # A failed 'avc1' open logs errors, OpenCV's and FFmpeg's; it is expected on builds
+        # without a usable H.264 encoder, so neither reaches the user.
         cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
         try:
-            writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), float(fps), (int(width), int(height)))
+            with _silent_stderr():
+                code = cv2.VideoWriter_fourcc(*fourcc)
+                writer = cv2.VideoWriter(str(path), code, float(fps), (int(width), int(height)))
         finally:
             cv2.utils.logging.setLogLevel(level)
         if writer.isOpened():
