@@ -7,33 +7,14 @@ VLC, ffplay, Blender and most desktop players, but not in every browser.
 
 from __future__ import annotations
 
-import contextlib
-import os
-import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from mjxmocap._stderr import quiet_native_stderr
+
 FOURCCS = ("avc1", "mp4v")
-
-
-@contextlib.contextmanager
-def _silent_stderr():
-    """Send file descriptor 2 to /dev/null for the block (C libraries' messages too), then restore it.
-
-    FFmpeg prints its own encoder-probe errors (e.g. "[h264_v4l2m2m] Could not
-    find a valid device") straight to stderr, past OpenCV's log level.
-    """
-    sys.stderr.flush()
-    saved = os.dup(2)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 2)
-        yield
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
 
 
 def open_writer(path, fps: float, width: int, height: int) -> tuple[cv2.VideoWriter, str]:
@@ -46,7 +27,7 @@ def open_writer(path, fps: float, width: int, height: int) -> tuple[cv2.VideoWri
         # without a usable H.264 encoder, so neither reaches the user.
         cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
         try:
-            with _silent_stderr():
+            with quiet_native_stderr():
                 code = cv2.VideoWriter_fourcc(*fourcc)
                 writer = cv2.VideoWriter(str(path), code, float(fps), (int(width), int(height)))
         finally:

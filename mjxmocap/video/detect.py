@@ -95,8 +95,6 @@ import contextlib
 import dataclasses
 import inspect
 import math
-import os
-import sys
 import warnings
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -105,6 +103,7 @@ import ml_collections
 import numpy as np
 from tqdm.auto import tqdm
 
+from mjxmocap._stderr import quiet_native_stderr
 from mjxmocap.body import skeleton as sk
 from mjxmocap.video.io import MODEL_FPS, VideoError, iter_frames, read_video_info, resample_indices
 
@@ -353,20 +352,6 @@ def load_detections(path: str | Path) -> Detections:
 # The MediaPipe estimator.
 # ---------------------------------------------------------------------------
 @contextlib.contextmanager
-def _quiet_native_stderr() -> Iterator[None]:
-    """Silence C++ logging (TFLite / absl banners) written straight to file descriptor 2."""
-    sys.stderr.flush()
-    saved = os.dup(2)
-    try:
-        with open(os.devnull, "w") as null:
-            os.dup2(null.fileno(), 2)
-            yield
-    finally:
-        os.dup2(saved, 2)
-        os.close(saved)
-
-
-@contextlib.contextmanager
 def mediapipe_estimator(model_complexity: int = 1, min_detection_confidence: float = 0.5) -> Iterator[Estimator]:
     """MediaPipe Pose as an :data:`Estimator` (per image, no temporal state); closes on exit.
 
@@ -379,7 +364,7 @@ def mediapipe_estimator(model_complexity: int = 1, min_detection_confidence: flo
         raise ModuleNotFoundError(
             "2D pose detection needs MediaPipe: pip install 'mjxmocap[video]' (mediapipe==0.10.14)"
         ) from None
-    with _quiet_native_stderr():
+    with quiet_native_stderr():
         pose = mp.solutions.pose.Pose(
             static_image_mode=True,
             model_complexity=model_complexity,
