@@ -1,6 +1,7 @@
 """Output writers on tiny synthetic captures: golden metrics, file round trips, then videos and pictures."""
 
 import json
+import os
 import warnings
 
 import cv2
@@ -331,8 +332,6 @@ def test_video_writer_probe_prints_nothing_and_stderr_comes_back(tmp_path, capfd
     # FFmpeg's encoder-probe errors (a failed H.264 open) are silenced, at the descriptor level
     assert fourcc in vid.FOURCCS and capfd.readouterr().err == ""
     assert _frames(tmp_path / "v.mp4").shape == (3, 48, 64, 3)
-    import os
-
     os.write(2, b"after\n")  # descriptor 2 is the caller's again
     assert capfd.readouterr().err == "after\n"
 
