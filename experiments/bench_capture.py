@@ -1,12 +1,16 @@
 """Speed of the compiled capture (T = 5, s = 2 by default).
 
-    python -m experiments.bench_capture [--batches 1,16,64] [--clip-seconds 10] [--out JSON]
+    python -m experiments.bench_capture [--batches 1,16,64] [--clip-seconds 10] [--physics mjx,mujoco_c] [--out JSON]
 
 Two figures, as in the capture issue:
 - frames/s of the capture at growing batch sizes (clips of 10 s = 300
   frames at 30 fps on the batch axis, windows in the scan); the first call
   of each batch size is timed as compile + run, then ``--repeats`` calls;
 - the time for one 10-s clip (batch 1) after compile, and its compile time.
+
+``--physics`` takes one engine or several (comma-separated), measured one
+after the other in the same process, so their ratio is fair on a noisy
+machine (default: auto, what the CLI uses on this backend).
 
 Inputs are synthetic detections of a held-out motion-bank clip (the capture
 does the same work on any input). Writes
@@ -57,8 +61,15 @@ def main(argv=None) -> int:
     ap.add_argument("--hypotheses", type=int, default=1, help="captures per window, best kept")
     ap.add_argument("--smooth", type=float, default=None,
                     help="temporal filter sigma in frames (default: the capture config's; 0 = off)")
+    ap.add_argument("--physics", default="auto",
+                    help="engine(s), comma-separated: auto, mjx, mujoco_c (each measured in turn)")
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
+    try:
+        engines = [P.resolve_physics(e) for e in a.physics.split(",")]
+    except ValueError as e:
+        print(f"error: --physics: {e}", file=sys.stderr)
+        return 2
     models, params = P.load_models(**P.default_model_paths())
     cfg = P.default_config().copy_and_resolve_references()
     cfg.num_steps, cfg.physics_steps, cfg.hypotheses = a.steps, a.physics_steps, a.hypotheses
@@ -68,7 +79,8 @@ def main(argv=None) -> int:
     kw, cw, camera = synthetic_windows(models, T, int(cfg.stride))
     rows = []
     write = _writer(a, argv, models, T, float(cfg.smooth_sigma))
-    for b in [int(x) for x in a.batches.split(",")]:
+    for engine, b in [(e, int(x)) for e in engines for x in a.batches.split(",")]:
+        cfg.physics = engine
         capture = jax.jit(P.make_capture(models, cfg))
         kp = jnp.asarray(np.repeat(kw[None], b, 0))
         cf = jnp.asarray(np.repeat(cw[None], b, 0))
@@ -83,11 +95,12 @@ def main(argv=None) -> int:
             jax.block_until_ready(compiled(params, jax.random.PRNGKey(r), kp, cf, cam))
             times.append(time.time() - t)
         run = float(np.median(times[1:])) if len(times) > 1 else times[0]
-        row = {"batch": b, "frames_per_call": b * T, "compile_s": t_compile, "first_run_s": times[0], "run_s": run,
-               "frames_per_s": b * T / run, "windows": int(kw.shape[0])}  # fmt: skip
+        row = {"physics": engine, "batch": b, "frames_per_call": b * T, "compile_s": t_compile,
+               "first_run_s": times[0], "run_s": run, "frames_per_s": b * T / run,
+               "windows": int(kw.shape[0])}  # fmt: skip
         rows.append(row)
-        print(f"batch {b:5d}: compile {t_compile:6.1f} s, run {run:7.2f} s -> {row['frames_per_s']:9.1f} frames/s",
-              flush=True)  # fmt: skip
+        print(f"{engine:>8} batch {b:5d}: compile {t_compile:6.1f} s, run {run:7.2f} s -> "
+              f"{row['frames_per_s']:9.1f} frames/s", flush=True)  # fmt: skip
         write(rows)  # after every row: a run cut short keeps what it measured
     write(rows)
     return 0
@@ -103,6 +116,8 @@ def _writer(a, argv, models, T, smooth_sigma: float):
             "weights": {k: os.path.relpath(v, P.REPO) for k, v in models.paths.items()}, "rows": rows,
             "clip_10s_after_compile_s": next((r["run_s"] for r in rows if r["batch"] == 1), None),
             "clip_10s_compile_s": next((r["compile_s"] for r in rows if r["batch"] == 1), None),
+            "clip_10s_by_physics": {r["physics"]: {"run_s": r["run_s"], "compile_s": r["compile_s"]}
+                                    for r in rows if r["batch"] == 1},
         }  # fmt: skip
         out = a.out or os.path.join(P.REPO, "experiments", "results", f"bench_capture_{jax.default_backend()}.json")
         os.makedirs(os.path.dirname(out), exist_ok=True)

@@ -224,6 +224,8 @@ def main(argv=None) -> int:
     ap.add_argument("--max-clips", type=int, default=0)
     ap.add_argument("--clips", default="", help="comma-separated held-out clip names (bank dataset; default all)")
     ap.add_argument("--batch", type=int, default=16, help="clips per compiled call")
+    ap.add_argument("--physics", default="auto", choices=P.PHYSICS,
+                    help="simulator of the humanoids: auto (MuJoCo C on a CPU, MJX on a GPU), mjx or mujoco_c")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--devices", type=int, default=0, help="devices to split the batch over (0 = all)")
     ap.add_argument("--vae")
@@ -245,6 +247,7 @@ def main(argv=None) -> int:
             raise ValueError(f"--smooth must be >= 0, got {a.smooth}")
         if not a.reset_distance > 0:
             raise ValueError(f"--reset-distance must be > 0 (metres), got {a.reset_distance}")
+        engine = P.resolve_physics(a.physics)
         for m in modes:
             if m not in P.MODES:
                 raise ValueError(f"--modes: {m!r} is not one of {P.MODES}")
@@ -266,12 +269,13 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(f"{len(clips)} clips, {sum(len(c['kp2d']) for c in clips)} frames; "
-          f"{mesh.devices.size} x {jax.devices()[0].device_kind}")
+          f"{mesh.devices.size} x {jax.devices()[0].device_kind}; physics {engine}")
     results = {}
     for mode in modes:
         cfg = P.default_config().copy_and_resolve_references()
         cfg.mode, cfg.num_steps, cfg.physics_steps = mode, a.steps, a.physics_steps
         cfg.hypotheses, cfg.smooth_sigma, cfg.fail_distance = a.hypotheses, a.smooth, a.reset_distance
+        cfg.physics = engine
         results[mode] = evaluate_mode(models, params, clips, cfg, a.batch, a.seed, mesh=mesh)
     print(format_table(results))
     out = a.out or os.path.join(REPO, "experiments", "results", f"capture_eval_{a.dataset}.json")
@@ -280,7 +284,7 @@ def main(argv=None) -> int:
            "host": platform.node(), "cpus": os.cpu_count(),
            "weights": {k: os.path.relpath(v, REPO) for k, v in models.paths.items()},
            "camera": "true camera (synthetic)" if a.dataset == "bank" else "dataset cameras",
-           "helper_forces": "none", "steps": a.steps, "physics_steps": a.physics_steps,
+           "helper_forces": "none", "physics": engine, "steps": a.steps, "physics_steps": a.physics_steps,
            "hypotheses": a.hypotheses, "smooth_sigma": a.smooth, "reset_distance_m": a.reset_distance,
            "modes": results}  # fmt: skip
     os.makedirs(os.path.dirname(out), exist_ok=True)

@@ -147,7 +147,7 @@ def run(args, log=print) -> dict:
     log(f"  camera: {cam_desc}")
     cfg = P.default_config().copy_and_resolve_references()
     cfg.mode, cfg.num_steps, cfg.physics_steps = args.mode, args.steps, args.physics_steps
-    cfg.hypotheses = args.hypotheses
+    cfg.hypotheses, cfg.physics = args.hypotheses, args.physics
     if args.smooth is not None:
         cfg.smooth_sigma = args.smooth
     if args.reset_distance is not None:
@@ -180,7 +180,8 @@ def run(args, log=print) -> dict:
     with stage("capture (physics-guided diffusion)", timings, log):
         out = jax.block_until_ready(compiled(*inputs))
         log(f"  {P.num_windows(T, W, S)} windows (padded to {kpw.shape[0]}) of {W} frames, mode {cfg.mode}, "
-            f"T = {cfg.num_steps}, s = {cfg.physics_steps}, hypotheses {cfg.hypotheses}")
+            f"T = {cfg.num_steps}, s = {cfg.physics_steps}, hypotheses {cfg.hypotheses}, "
+            f"physics {P.resolve_physics(cfg.physics)}")
     o = {k: P.stitch(np.asarray(v[0]), T, S) for k, v in out.items() if k not in P.PER_WINDOW}
 
     with stage("resample to video fps", timings, log):
@@ -225,7 +226,8 @@ def run(args, log=print) -> dict:
         "first_frame": int(frames[0]), "last_frame": int(frames[-1]),
         "detected_share": float(np.mean(det.detected)), "success_rate": float(np.mean(success)),
         "quality": quality, "camera": {"intrinsics": cam_desc, **cam_info},
-        "capture": {**cfg.to_dict(), "windows": int(kpw.shape[0]), "window": W,
+        "capture": {**cfg.to_dict(), "physics_engine": P.resolve_physics(cfg.physics), "windows": int(kpw.shape[0]),
+                    "window": W,
                     "kept_hypothesis": np.asarray(out["hypothesis"][0]).tolist()},
         "weights": {k: os.path.relpath(v) for k, v in models.paths.items()},
         "render_backend": render_backend, "timings_s": timings,
@@ -259,6 +261,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--reset-distance", type=float, default=None,
                     help="m, mean body distance to the estimate at which a frame fails and the humanoid is "
                          "re-initialised there (default: the capture config's fail_distance)")
+    ap.add_argument("--physics", default="auto", choices=["auto", "mjx", "mujoco_c"],
+                    help="simulator of the humanoid: auto (MuJoCo C on a CPU, MJX on a GPU), mjx, or mujoco_c "
+                         "(CPU only); the same model and policy either way")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--vae", help="VAE weights (default: assets/weights.json)")
     ap.add_argument("--denoiser", help="denoiser weights")
@@ -287,6 +292,12 @@ def main(argv=None) -> int:
             raise InputError(f"--reset-distance must be > 0 (metres), got {args.reset_distance}")
         if not 0 <= args.physics_steps < args.steps:
             raise InputError(f"--physics-steps must be in [0, --steps), got {args.physics_steps} with {args.steps}")
+        from mjxmocap.capture import pipeline as P
+
+        try:
+            P.resolve_physics(args.physics)
+        except ValueError as e:
+            raise InputError(f"--physics: {e}") from None
         run(args)
     except NoPersonError as e:
         print(f"error: {e}", file=sys.stderr)

@@ -264,6 +264,7 @@ def test_infer_cli_on_the_demo_clip(tmp_path):
     assert set(summary["timings_s"]) >= {"detect 2D", "compile capture", "capture (physics-guided diffusion)"}
     cap = summary["capture"]
     assert cap["hypotheses"] == 1 and cap["kept_hypothesis"] == [0] * cap["windows"]
+    assert cap["physics"] == "auto" and cap["physics_engine"] == P.resolve_physics("auto")
     # feet near the floor: the lowest foot joint over the clip is within 15 cm of z = 0
     feet = mot["joints"][:, [7, 8, 10, 11], 2]
     assert -0.05 < np.median(feet.min(-1)) < 0.15
@@ -285,6 +286,15 @@ def test_infer_cli_errors(tmp_path, capsys):
     assert "--smooth" in capsys.readouterr().err
     assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--reset-distance", "0"]) == 2
     assert "--reset-distance must be > 0" in capsys.readouterr().err
+
+
+def test_physics_engine_choice():
+    assert P.resolve_physics("auto", "cpu") == "mujoco_c" and P.resolve_physics("auto", "gpu") == "mjx"
+    assert P.resolve_physics("mjx", "cpu") == "mjx" and P.resolve_physics("mujoco_c", "cpu") == "mujoco_c"
+    with pytest.raises(ValueError, match="CPU only"):
+        P.resolve_physics("mujoco_c", "gpu")
+    with pytest.raises(ValueError, match="physics must be one of"):
+        P.resolve_physics("bullet", "cpu")
 
 
 def test_compile_cache_keeps_the_folder_jax_already_uses(tmp_path, monkeypatch):
@@ -338,6 +348,7 @@ def test_evaluate_on_two_bank_clips(tmp_path, shipped_capture):
     assert rc == 0
     doc = json.loads(out.read_text())
     r = doc["modes"]["full"]
+    assert doc["physics"] == P.resolve_physics("auto")
     assert doc["devices"] >= 1 and [c["clip"] for c in r["clips"]] == ["cmubvh_131_03", "humanoid3d_long_walk3"]
     assert all(c["frames"] == 130 for c in r["clips"])
     for tag in ("sim", "kin"):

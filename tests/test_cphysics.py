@@ -31,8 +31,10 @@ def test_stepper_equals_mj_step_under_jit_and_vmap(spec):
     """The callback's batch result equals a plain mj_step loop per env, bit for bit in float32,
     and repeats exactly (no solver state leaks between calls or threads)."""
     m = spec.model
-    step = cphysics.make_stepper(m, spec.xml, substeps=4, nthread=2)
+    feet, floor = np.asarray(spec.foot_geom_ids), int(spec.floor_geom)
+    step = cphysics.make_stepper(m, spec.xml, substeps=4, nthread=2, contact_geoms=feet, floor_geom=floor)
     q, v, u = _states(m, 6)
+    q[3:, 2] += 0.3  # half of them in the air: no sole on the floor
     batched = jax.jit(jax.vmap(step))
     a = batched(q, v, u)
     b = batched(q, v, u[::-1].copy())  # other work in between
@@ -51,13 +53,21 @@ def test_stepper_equals_mj_step_under_jit_and_vmap(spec):
         np.testing.assert_allclose(a[1][i], d.qvel, rtol=1e-5, atol=1e-5)
         # MuJoCo's own actuator force of the last substep (what MJX reports)
         np.testing.assert_allclose(a[2][i], d.actuator_force, rtol=1e-5, atol=1e-4)
+        # foot contacts: MuJoCo's own contact list of the last substep, per sole box
+        pairs = {(int(d.contact.geom1[k]), int(d.contact.geom2[k])) for k in range(d.ncon)}
+        want = [(floor, int(g)) in pairs or (int(g), floor) in pairs for g in feet]
+        np.testing.assert_array_equal(np.asarray(a[3][i]), want)
         if i == 2:
-            for x, y in zip(single, (d.qpos, d.qvel, d.actuator_force), strict=True):
+            for x, y in zip(single, (d.qpos, d.qvel, d.actuator_force, want), strict=True):
                 np.testing.assert_allclose(x, y, rtol=1e-5, atol=1e-4)
     assert np.abs(d.actuator_force).max() > 10  # the servos were working
+    touching = np.asarray(a[3])
+    assert touching[:3].any() and not touching[3:].any()  # both cases occurred
 
 
 def test_unsupported_models_are_refused(spec):
+    with pytest.raises(ValueError, match="geom ids"):
+        cphysics.with_actuator_sensors(spec.model, spec.xml, contact_geoms=(4,), floor_geom=spec.model.ngeom)
     with pytest.raises(ValueError, match="XML"):
         cphysics.with_actuator_sensors(spec.model, "<mujoco><worldbody/></mujoco>")
     with pytest.raises(ValueError, match="sensors"):
@@ -116,3 +126,58 @@ def test_ppo_runs_on_c_physics_and_checkpoints(tmp_path):
     assert rows and all(np.isfinite(r["episode/sum_reward"]) for r in rows)
     assert all(0 < r["episode/length"] <= 30 for r in rows)
     assert (tmp_path / "policy_latest.msgpack").exists()
+
+
+# -- the capture's tracker on both engines (capture/track.py) ------------------------------
+@pytest.mark.slow
+def test_capture_tracker_on_mjx_and_mujoco_c_alike(shipped):
+    """The shipped policy tracks two windows of a held-out clip with MJX and with MuJoCo C.
+
+    The first control step (same start, same observation, same action) gives the same state.
+    Body positions differ by a few mm from then on: MJX's xpos after a step are those of the
+    start of its last substep (MuJoCo computes kinematics before it integrates), the C
+    state's are of its final qpos, so the next observations and actions differ, and contact
+    grows that. Measured: 3.5-4.9 mm at frame 1, median 12 mm over the windows. Both hold most
+    frames, the contact flags agree where a sole is clearly on or off the floor, and a carried
+    state starts the next window where the last one left it."""
+    from mjxmocap.body import rotations as rot
+    from mjxmocap.capture import track as tracklib
+    from mjxmocap.motion.bank import MotionBank
+    from mjxmocap.vision import features as feat
+
+    models, params = shipped
+    spec, W, S = models.spec, models.window, 32
+    clip = next(m for m, info in MotionBank.load().clips("heldout", mirror=False) if info["name"] == "cmubvh_131_03")
+    off, _ = feat.default_offsets(np.asarray(spec.shape))
+    ground = bool(models.policy_cfg.data.ground_feet)
+    make = lambda f: reflib.reference_from_motion(  # noqa: E731
+        spec, rot.rot6d_to_matrix(jnp.asarray(clip.rot6d[f : f + W])), clip.root_trans[f : f + W], 30.0, off, ground)
+    refs = jax.tree.map(lambda a, b: jnp.stack([a, b]), make(0), make(S))
+    refs_next = jax.tree.map(lambda a: jnp.stack([a, a]), make(S))
+    out = {}
+    for physics in ("mjx", "mujoco_c"):
+        init_start, track = tracklib.make_tracker(models.policy_cfg, spec, models.obs_size, models.action_size,
+                                                  fail_distance=0.2, save_frame=S, physics=physics)  # fmt: skip
+        fn = jax.jit(jax.vmap(track, in_axes=(None, 0, 0)))
+        tr, nxt = fn(params["policy"], refs, init_start(2))
+        # the next window of the clip (frames S ..) from the state window 0 reached at its frame S
+        carried = jax.tree.map(lambda a: jnp.stack([a[0], a[0]]), nxt)
+        tr2, _ = fn(params["policy"], refs_next, carried)
+        out[physics] = jax.tree.map(np.asarray, (tr, nxt, tr2))
+    (a, an, a2), (c, cn, c2) = out["mjx"], out["mujoco_c"]
+    assert cn[0].qpos.shape == an[0].qpos.shape and cn[1].all() and an[1].all()
+    for t in (a, c, a2, c2):
+        assert all(np.all(np.isfinite(x)) for x in (t.qpos, t.body_pos, t.sole_height))
+        assert t.success.mean() > 0.7, t.success.mean()
+    np.testing.assert_allclose(a.qpos[:, :2], c.qpos[:, :2], atol=1e-4)  # the start and the first step
+    np.testing.assert_allclose(a.qvel[:, :2], c.qvel[:, :2], atol=1e-3)
+    dist = np.linalg.norm(a.body_pos - c.body_pos, axis=-1).mean(-1)  # [2, W] m
+    assert dist[:, 0].max() < 1e-5 and dist[:, 1].max() < 0.01  # frame 1: MJX's one-substep lag only
+    assert np.median(dist) < 0.03, np.median(dist)
+    clear = np.minimum(a.sole_height, c.sole_height) > 0.01  # neither engine has that foot near the floor
+    clear |= np.maximum(a.sole_height, c.sole_height) < -0.002  # or both have it pressed in
+    assert np.mean((a.contacts != c.contacts)[clear]) < 0.05
+    assert 0.05 < c.contacts.mean() < 0.95
+    for t, t2, n in ((a, a2, an), (c, c2, cn)):  # the carried start: window 0's state at its frame S
+        np.testing.assert_allclose(t2.qpos[:, 0], n[0].qpos[[0, 0]], atol=1e-6)
+        np.testing.assert_allclose(t2.body_pos[:, 0], t.body_pos[[0, 0], S], atol=1e-5)

@@ -45,6 +45,15 @@ detections (the loss the gradient condition uses). Both criteria read
 only the detections and the simulation, never ground truth; the kept
 hypothesis's physical state is the one carried into the next window.
 
+Physics engine (``config.physics``, static): "mjx" (MJX: the humanoids
+are XLA arrays like everything else; the GPU's choice), "mujoco_c" (the
+same MJCF in MuJoCo C, reached through ``jax.pure_callback`` once per
+control step with the whole batch, multi-threaded; CPU only), or "auto"
+(the default): MuJoCo C when JAX runs on the CPU, MJX otherwise. Either
+way the capture is one compiled program; on the 2-core CPU the C engine
+ran the 10-s clip about 5x faster and compiled about 3x faster
+(experiments/results/capture_physics_cpu.json).
+
 Ablations (``config.mode``, static): ``full`` (physics + gradient
 condition), ``no_grad`` (physics in the loop, zero gradient condition),
 ``denoise`` (K kinematic steps, then post-hoc tracking), ``vae`` (one VAE
@@ -101,6 +110,10 @@ def default_config() -> ml_collections.ConfigDict:
     # within contact_height of the floor (capture.track).
     c.contacts = "sim"
     c.contact_height = 0.03  # m
+    # Simulator of the tracking humanoids: "mjx", "mujoco_c" (the same model in MuJoCo C
+    # through a host callback inside the same compiled program; CPU only) or "auto"
+    # (MuJoCo C on a CPU backend, MJX on a GPU; see resolve_physics).
+    c.physics = "auto"
     c.min_depth = 0.3  # m, depth floor of the projection
     # Gaussian sigma (frames) of the temporal filter on each estimate before
     # it becomes the tracking reference (0 = off). Per-frame VAE noise makes
@@ -124,6 +137,26 @@ class Models:
     action_size: int
     window: int
     paths: dict
+
+
+PHYSICS = ("auto", "mjx", "mujoco_c")
+
+
+def resolve_physics(name: str, backend: str | None = None) -> str:
+    """"mjx" or "mujoco_c" for a ``config.physics`` name on a JAX backend (default: JAX's).
+
+    "auto" picks MuJoCo C on the CPU (the same humanoid, several times faster
+    there) and MJX on accelerators, where a host callback would leave the
+    device once per control step.
+    """
+    if name not in PHYSICS:
+        raise ValueError(f"physics must be one of {PHYSICS}, got {name!r}")
+    backend = backend or jax.default_backend()
+    if name == "mujoco_c" and backend != "cpu":
+        raise ValueError(f"physics 'mujoco_c' runs on the CPU only; JAX's backend here is {backend!r} (use 'mjx')")
+    if name == "auto":
+        return "mujoco_c" if backend == "cpu" else "mjx"
+    return name
 
 
 def load_models(vae: str, denoiser: str, policy: str) -> tuple[Models, dict]:
@@ -320,7 +353,7 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
     init_start, track = tracklib.make_tracker(models.policy_cfg, spec, models.obs_size, models.action_size,
                                               fail_distance=c.fail_distance, reset_on_fail=c.reset_on_fail,
                                               contact_height=c.contact_height, contacts=c.contacts,
-                                              save_frame=S)  # fmt: skip
+                                              save_frame=S, physics=resolve_physics(c.physics))  # fmt: skip
     fps = float(models.policy_cfg.env.control_hz)
     # the estimate's frames with soles under the floor are lifted if the policy was trained so
     ground = bool(models.policy_cfg.data.ground_feet)

@@ -43,6 +43,7 @@ from brax.envs import base as brax_base
 from flax import struct
 from mujoco import mjx
 
+from mjxmocap.physics import cphysics
 from mjxmocap.physics import env as envlib
 from mjxmocap.physics import noise as noise_lib
 from mjxmocap.physics import reference as reflib
@@ -54,11 +55,15 @@ CONTACT_DIST = 1e-3
 
 
 def sim_foot_contacts(spec, d) -> jax.Array:
-    """[2] bool (left, right): a sole box of the foot touches the floor in MJX state ``d``.
+    """[2] bool (left, right): a sole box of the foot touches the floor in state ``d``.
 
-    Reads the contacts of the last ``mjx.step`` (pairs and distances), so it
-    is meaningful only for a state that step produced.
+    Reads the contacts of the last physics step (MJX: its contact pairs and
+    distances; MuJoCo C: the stepper's contact sensors, ``cphysics``), so
+    it is meaningful only for a state that step produced.
     """
+    if isinstance(d, cphysics.CState):
+        box = d.touching  # the stepper's contact_geoms are spec.foot_geom_ids (env)
+        return jnp.stack([box[0] | box[2], box[1] | box[3]])
     con = d._impl.contact
     floor = int(spec.floor_geom)
     other = jnp.where(con.geom1 == floor, con.geom2, jnp.where(con.geom2 == floor, con.geom1, -1))
@@ -80,7 +85,7 @@ class Tracked:
 
 def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_distance: float,
                  reset_on_fail: bool = True, contact_height: float = 0.03, contacts: str = "sim",
-                 save_frame: int = -1):  # fmt: skip
+                 save_frame: int = -1, physics: str = "mjx"):  # fmt: skip
     """``(init_start, track)`` for one window (see module doc).
 
     - ``init_start(batch) -> start``: "no carried state" for ``batch`` humanoids;
@@ -90,7 +95,10 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
       window of the clip.
 
     ``policy_cfg``: the policy's training config (its env config is used,
-    with reference noise and reset noise off).
+    with reference noise and reset noise off). ``physics``: "mjx", or
+    "mujoco_c" (the same humanoid in MuJoCo C through a host callback inside
+    the same program, ``physics.cphysics``: several times faster on a CPU,
+    no GPU).
 
     The program holds one ``mjx.step`` and no ``mjx.forward`` (CPU compile
     time): a start on the reference sets qpos / qvel, which is all the next
@@ -100,10 +108,13 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
     """
     if contacts not in ("sim", "height"):
         raise ValueError(f"contacts must be 'sim' or 'height', got {contacts!r}")
+    if physics not in ("mjx", "mujoco_c"):
+        raise ValueError(f"physics must be 'mjx' or 'mujoco_c', got {physics!r}")
     ecfg = policy_cfg.env.copy_and_resolve_references()
     ecfg.noise.enabled = False
     ecfg.init_hinge_noise = 0.0
-    ecfg.physics = "mjx"  # the capture is one XLA program (a policy may have trained on MuJoCo C)
+    ecfg.physics = physics  # whatever the policy trained on: the same model either way
+    ecfg.c_threads = 0  # every core for the capture's batch (a policy may have trained on one per run)
     dummy = reflib.layout_reference(spec, 4, fps=ecfg.control_hz)  # sizes the env; track() swaps in its own
     base_env = envlib.TrackingEnv(dummy, ecfg, spec)
     if base_env.observation_size != obs_size:
@@ -127,7 +138,10 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
         return d.replace(qpos=ref.qpos[f].at[2].add(lift), qvel=ref.qvel[f], xpos=xpos.at[body_ids].add(up), xmat=xmat)
 
     def init_start(batch: int):
-        d = mjx.make_data(mx)
+        if physics == "mjx":
+            d = mjx.make_data(mx)
+        else:
+            d = base_env.data_at(jnp.asarray(spec.model.qpos0, jnp.float32), jnp.zeros(spec.model.nv, jnp.float32))
         return jax.tree.map(lambda a: jnp.broadcast_to(a, (batch, *a.shape)), d), jnp.zeros((batch,), bool)
 
     def measure(d, ok, stepped):

@@ -1,4 +1,4 @@
-"""MuJoCo C physics inside a jitted JAX program, for training on CPUs.
+"""MuJoCo C physics inside a jitted JAX program, for training and capture on CPUs.
 
 On a CPU, MJX is about 20x slower than MuJoCo C for the generated humanoid
 (experiments/results/bench_sim_cpu.json: 585 vs 12,900 steps/s at batch 64
@@ -10,10 +10,25 @@ and Brax PPO stay JAX; the callback is the only host round trip per control
 step.
 
 The same MJCF, solver and options as the MJX env, so a policy trained on one
-runs on the other: ``physics.evaluate`` and the capture always use MJX, and
-a C-trained policy is judged there.
+runs on the other. ``physics.evaluate`` uses MJX unless told otherwise (the
+policy figures are MJX's); the capture uses this stepper when JAX runs on
+the CPU (``capture.pipeline.resolve_physics``), still inside its one
+compiled program.
+
+Foot contacts: the stepper can also report, per listed geom, whether it
+touches the floor in the last substep (a MuJoCo ``contact`` sensor per geom,
+evaluated where MJX builds its contacts: at the start of that substep). The
+sensor counts MuJoCo's contacts, which with zero margin exist only while
+the geoms overlap; the MJX rule of ``capture.track`` (distance < 1 mm) also
+counts a sole hovering within 1 mm. A standing foot sits about 1 mm deep,
+so both flag it.
 
 Differences from the MJX path, all small and documented:
+- MJX's ``xpos`` / ``xmat`` after a step are those of the start of its last
+  substep (MuJoCo computes kinematics before it integrates); the C state's
+  are the skeleton's FK of the final qpos. So observations differ by one
+  substep's motion (a few mm), and the trajectories part from the second
+  control step on (tests/test_cphysics.py: the first step agrees to 1e-4);
 - each control step starts the solver cold (no qacc warm start carried) and
   at simulation time 0 (the humanoid has nothing time-dependent);
 - MuJoCo C resets a diverged state to the model's qpos0 (with a warning)
@@ -43,14 +58,17 @@ class CState:
     xmat: jax.Array  # [nbody, 3, 3]
     actuator_force: jax.Array  # [nu]
     ctrl: jax.Array  # [nu]
+    touching: jax.Array  # [ncontact] bool: each contact geom of make_stepper touches the floor (last substep)
 
 
-def with_actuator_sensors(model: mujoco.MjModel, xml: str) -> mujoco.MjModel:
+def with_actuator_sensors(model: mujoco.MjModel, xml: str, contact_geoms=(), floor_geom: int = -1) -> mujoco.MjModel:
     """The model compiled again from its XML with an ``actuatorfrc`` sensor per actuator.
 
     Sensors do not change the dynamics; they make the rollout return
     MuJoCo's own actuator_force of each step (computed, as in MJX, from the
-    state at the start of the step).
+    state at the start of the step). ``contact_geoms`` (geom ids) each get a
+    ``contact`` sensor against ``floor_geom`` after those (found count and
+    least distance).
     """
     if model.na:
         raise ValueError("C physics carries qpos / qvel only: actuators with activation states are not supported")
@@ -59,10 +77,25 @@ def with_actuator_sensors(model: mujoco.MjModel, xml: str) -> mujoco.MjModel:
     names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, i) for i in range(model.nu)]
     if not all(names):
         raise ValueError("C physics needs named actuators")
+    geom_names = []
+    if len(contact_geoms):
+        ids = (*contact_geoms, floor_geom)
+        if not all(0 <= int(g) < model.ngeom for g in ids):
+            raise ValueError(f"contact and floor geoms must be geom ids of the model, got {ids}")
+        geom_names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g)) for g in ids]
+        if not all(geom_names):
+            raise ValueError("C physics needs named contact and floor geoms")
     try:
         sp = mujoco.MjSpec.from_string(xml)
         for name in names:
             sp.add_sensor(type=mujoco.mjtSensor.mjSENS_ACTUATORFRC, objtype=mujoco.mjtObj.mjOBJ_ACTUATOR, objname=name)
+        field = mujoco.mjtConDataField
+        for name in geom_names[:-1]:
+            se = sp.add_sensor(type=mujoco.mjtSensor.mjSENS_CONTACT, objtype=mujoco.mjtObj.mjOBJ_GEOM, objname=name,
+                               reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=geom_names[-1])  # fmt: skip
+            # data: found, dist (the least, one reported); reduce 1 = by least distance
+            se.intprm[0] = (1 << int(field.mjCONDATA_FOUND)) | (1 << int(field.mjCONDATA_DIST))
+            se.intprm[1], se.intprm[2] = 1, 1
         m = sp.compile()
     except ValueError as e:
         raise ValueError(f"the XML does not compile to the given model: {e}") from None
@@ -75,17 +108,21 @@ def default_threads() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
 
 
-def make_stepper(model: mujoco.MjModel, xml: str, substeps: int, nthread: int = 0):
-    """``step(qpos, qvel, ctrl) -> (qpos, qvel, actuator_force)``: ``substeps`` MuJoCo C steps at constant ctrl.
+def make_stepper(model: mujoco.MjModel, xml: str, substeps: int, nthread: int = 0, contact_geoms=(),
+                 floor_geom: int = -1):  # fmt: skip
+    """``step(qpos, qvel, ctrl) -> (qpos, qvel, actuator_force, touching)``: ``substeps`` C steps at constant ctrl.
 
     ``xml`` is the model's MJCF (HumanoidSpec.xml); actuator_force is that
-    of the last substep, as MJX's after ``mjx.step``.
+    of the last substep, as MJX's after ``mjx.step``; touching [len(contact_geoms)]
+    bool: each of ``contact_geoms`` is in contact with ``floor_geom`` in the
+    last substep (module doc).
 
     A pure JAX function (works under jit, vmap and lax.scan); a vmapped call
     reaches the host once with the whole batch, which ``mujoco.rollout``
     splits over ``nthread`` threads (0 = every core this process may use).
     """
-    model = with_actuator_sensors(model, xml)
+    model = with_actuator_sensors(model, xml, tuple(int(g) for g in contact_geoms), int(floor_geom))
+    nc = len(contact_geoms)
     nthread = int(nthread) or default_threads()
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     nstate = mujoco.mj_stateSize(model, spec)
@@ -108,14 +145,16 @@ def make_stepper(model: mujoco.MjModel, xml: str, substeps: int, nthread: int = 
         state[:, q0 : q0 + nq] = q
         state[:, v0 : v0 + nv] = v
         out, sens = pool.rollout(model, datas, state, u, nstep=substeps)
-        last = out[:, -1]
+        last, sens = out[:, -1], sens[:, -1]
+        found = sens[:, nu : nu + 2 * nc : 2] > 0  # [b, nc]: the sensor's found count per geom
         return (last[:, q0 : q0 + nq].reshape(*lead, nq).astype(np.float32),
                 last[:, v0 : v0 + nv].reshape(*lead, nv).astype(np.float32),
-                sens[:, -1].reshape(*lead, nu).astype(np.float32))  # fmt: skip
+                sens[:, :nu].reshape(*lead, nu).astype(np.float32), found.reshape(*lead, nc))  # fmt: skip
 
     def step(qpos, qvel, ctrl):
         shapes = (jax.ShapeDtypeStruct(qpos.shape, jnp.float32), jax.ShapeDtypeStruct(qvel.shape, jnp.float32),
-                  jax.ShapeDtypeStruct(ctrl.shape, jnp.float32))  # fmt: skip
+                  jax.ShapeDtypeStruct(ctrl.shape, jnp.float32),
+                  jax.ShapeDtypeStruct((*qpos.shape[:-1], nc), jnp.bool_))  # fmt: skip
         return jax.pure_callback(host_step, shapes, qpos, qvel, ctrl, vmap_method="broadcast_all")
 
     return step

@@ -31,9 +31,9 @@ def default_config() -> ConfigDict:
     c = ConfigDict()
     c.humanoid = hu.default_config()
     c.control_hz = 30.0
-    # "mjx" (GPU, and what evaluation and capture use) or "mujoco_c": MuJoCo
-    # C through a host callback (cphysics.py): 12x MJX inside PPO on the 2-core
-    # CPU (bench_train_cpu.json); same
+    # "mjx" (GPU, and what physics.evaluate uses) or "mujoco_c": MuJoCo C
+    # through a host callback (cphysics.py): 12x MJX inside PPO on the 2-core
+    # CPU (bench_train_cpu.json), and the capture's engine on a CPU; same
     # model, so a policy moves between them. c_threads 0 = every core.
     c.physics = "mjx"
     c.c_threads = 0
@@ -161,7 +161,9 @@ class TrackingEnv(brax_base.Env):
         if self.cfg.physics == "mujoco_c":
             from mjxmocap.physics import cphysics
 
-            self._c_step = cphysics.make_stepper(s.model, s.xml, self._substeps, int(self.cfg.c_threads))
+            self._c_step = cphysics.make_stepper(s.model, s.xml, self._substeps, int(self.cfg.c_threads),
+                                                 contact_geoms=np.asarray(s.foot_geom_ids),
+                                                 floor_geom=int(s.floor_geom))  # fmt: skip
 
     # -- Brax Env API ---------------------------------------------------------
     @property
@@ -247,8 +249,8 @@ class TrackingEnv(brax_base.Env):
         if self._c_step is None:
             d = d0.replace(ctrl=ctrl)
             return jax.lax.fori_loop(0, self._substeps, lambda _, x: mjx.step(self._mx, x), d)
-        qpos, qvel, force = self._c_step(d0.qpos, d0.qvel, ctrl)
-        return self.data_at(qpos, qvel).replace(ctrl=ctrl, actuator_force=force)
+        qpos, qvel, force, touching = self._c_step(d0.qpos, d0.qvel, ctrl)
+        return self.data_at(qpos, qvel).replace(ctrl=ctrl, actuator_force=force, touching=touching)
 
     def data_at(self, qpos: jax.Array, qvel: jax.Array) -> mjx.Data:
         """A fresh state at (qpos, qvel) with the body poses the observation reads.
@@ -270,7 +272,8 @@ class TrackingEnv(brax_base.Env):
             nb, nu = self.spec.model.nbody, self.spec.model.nu
             return cphysics.CState(qpos=qpos, qvel=qvel, xpos=jnp.zeros((nb, 3)).at[self._body].set(pos),
                                    xmat=jnp.zeros((nb, 3, 3)).at[self._body].set(rmat),
-                                   actuator_force=jnp.zeros(nu), ctrl=jnp.zeros(nu))  # fmt: skip
+                                   actuator_force=jnp.zeros(nu), ctrl=jnp.zeros(nu),
+                                   touching=jnp.zeros(len(self.spec.foot_geom_ids), bool))  # fmt: skip
         d = mjx.make_data(self._mx)
         return d.replace(qpos=qpos, qvel=qvel, xpos=d.xpos.at[self._body].set(pos),
                          xmat=d.xmat.at[self._body].set(rmat))  # fmt: skip
