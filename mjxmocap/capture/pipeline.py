@@ -14,9 +14,9 @@ frames apart) and each clip of the batch, in one XLA program:
 4. at the last s = ``physics_steps`` steps: the current x0 is filtered over
    the window's frames (``smooth_motion``, ``config.smooth_sigma``),
    converted from the camera to the world frame (floor z = 0, gravity -z), turned into a
-   tracking reference (``reference_from_motion``), MJX humanoids are reset
-   on it and the tracking policy drives them over the window (``lax.scan``
-   over frames, policy vmapped over the batch of humanoids); the simulated
+   tracking reference (``reference_from_motion``), simulated humanoids
+   (``config.physics``) are reset on it and the tracking policy drives them
+   over the window (``lax.scan`` over frames, policy vmapped over the batch of humanoids); the simulated
    landmarks are projected, the confidence-weighted 2D reprojection loss is
    differentiated w.r.t. them (``jax.grad``), frames whose tracking failed
    get a zero gradient, and the TRACKED motion (not the raw x0) is re-noised

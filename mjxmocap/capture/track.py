@@ -1,11 +1,13 @@
 """Physics tracking of an estimated motion inside the compiled capture step.
 
 ``make_tracker`` returns ``track(policy_params, ref, start) -> Tracked``: one
-MJX humanoid follows one window's reference (a :class:`Reference` built from
-the current estimate with ``reference_from_motion``) with the trained
-tracking policy, as a ``lax.scan`` over the window's frames. vmap it over a
+simulated humanoid (MJX, or MuJoCo C through ``physics.cphysics``) follows
+one window's reference (a :class:`Reference` built from the current estimate
+with ``reference_from_motion``) with the trained tracking policy, as a
+``lax.scan`` over the window's frames. vmap it over a
 batch of windows / hypotheses: the policy then runs vmapped over the batch
-of MJX humanoids.
+of humanoids (with MuJoCo C, one host call per control step takes the
+whole batch).
 
 Start state: the reference's first frame (qpos, qvel), or a carried state
 (``start``: qpos, qvel, use flag) from the previous window of the same clip.
