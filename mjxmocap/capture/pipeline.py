@@ -16,8 +16,8 @@ frames apart) and each clip of the batch, in one XLA program:
    converted from the camera to the world frame (floor z = 0, gravity -z), turned into a
    tracking reference (``reference_from_motion``), simulated humanoids
    (``config.physics``) are reset on it and the tracking policy drives them
-   over the window (``lax.scan`` over frames, policy vmapped over the batch of humanoids); the simulated
-   landmarks are projected, the confidence-weighted 2D reprojection loss is
+   over the window (``lax.scan`` over frames, policy vmapped over the batch
+   of humanoids); the simulated landmarks are projected, the confidence-weighted 2D reprojection loss is
    differentiated w.r.t. them (``jax.grad``), frames whose tracking failed
    get a zero gradient, and the TRACKED motion (not the raw x0) is re-noised
    into the next step's input together with [features, gradient];
@@ -51,8 +51,8 @@ same MJCF in MuJoCo C, reached through ``jax.pure_callback`` once per
 control step with the whole batch, multi-threaded; CPU only), or "auto"
 (the default): MuJoCo C when JAX runs on the CPU, MJX otherwise. Either
 way the capture is one compiled program; on the 2-core CPU the C engine
-ran the 10-s clip about 5x faster and compiled about 3x faster
-(experiments/results/capture_physics_cpu.json).
+ran the 10-s clip 3.8x faster and compiled it 3.3x faster
+(experiments/results/bench_capture_cpu_physics.json).
 
 Ablations (``config.mode``, static): ``full`` (physics + gradient
 condition), ``no_grad`` (physics in the loop, zero gradient condition),
