@@ -74,7 +74,7 @@ def four_devices(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def four_devices_capture(tmp_path_factory):
-    """The whole capture sharded over 4 devices: a capture compile of its own (about 10 min on 2 cores)."""
+    """The whole capture sharded over 4 devices, a capture compile of its own (2 cores: ~1 min on C, ~10 on MJX)."""
     return _run_four_devices(tmp_path_factory, "capture")
 
 
