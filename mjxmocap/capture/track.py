@@ -110,12 +110,10 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
     """
     if contacts not in ("sim", "height"):
         raise ValueError(f"contacts must be 'sim' or 'height', got {contacts!r}")
-    if physics not in ("mjx", "mujoco_c"):
-        raise ValueError(f"physics must be 'mjx' or 'mujoco_c', got {physics!r}")
     ecfg = policy_cfg.env.copy_and_resolve_references()
     ecfg.noise.enabled = False
     ecfg.init_hinge_noise = 0.0
-    ecfg.physics = physics  # whatever the policy trained on: the same model either way
+    ecfg.physics = physics  # the env checks the name; whatever the policy trained on, the same model
     ecfg.c_threads = 0  # every core for the capture's batch (a policy may have trained on one per run)
     dummy = reflib.layout_reference(spec, 4, fps=ecfg.control_hz)  # sizes the env; track() swaps in its own
     base_env = envlib.TrackingEnv(dummy, ecfg, spec)
