@@ -108,7 +108,6 @@ def run(args, log=print) -> dict:
     from mjxmocap.body import rotations as rot
     from mjxmocap.capture import pipeline as P
     from mjxmocap.capture import world
-    from mjxmocap.models import vae as vaelib
     from mjxmocap.video import detect as vdet
     from mjxmocap.video import io as vio
     from mjxmocap.vision import features as feat
@@ -121,6 +120,60 @@ def run(args, log=print) -> dict:
     log(f"video {args.video}: {info.width}x{info.height}, {info.fps:.2f} fps, {info.num_frames} frames")
     cam0, cam_desc = intrinsics(args, info.width, info.height)  # bad calib fails before the long stages
     person_box = _parse_box(args.person_box)
+
+    with stage("load models", timings, log):
+        paths = P.default_model_paths()
+        for k in ("vae", "denoiser", "policy"):
+            if getattr(args, k):
+                paths[k] = getattr(args, k)
+        models, params = P.load_models(paths["vae"], paths["denoiser"], paths["policy"])
+    cfg = P.default_config().copy_and_resolve_references()
+    cfg.mode, cfg.num_steps, cfg.physics_steps = args.mode, args.steps, args.physics_steps
+    cfg.hypotheses, cfg.physics = args.hypotheses, args.physics
+    if args.smooth is not None:
+        cfg.smooth_sigma = args.smooth
+    if args.reset_distance is not None:
+        cfg.fail_distance = args.reset_distance
+    W, S = models.window, int(cfg.stride)
+    capture_fn = P.make_capture(models, cfg)
+    joints_fn = P.make_kinematic_joints(models)
+    use_extrinsics = bool(args.calib and args.calib_extrinsics)
+
+    def capture_inputs(kpw, cfw, cam):
+        camb = jax.tree.map(lambda a: jnp.asarray(a)[None], cam)
+        return (params, jax.random.PRNGKey(args.seed), jnp.asarray(kpw)[None], jnp.asarray(cfw)[None], camb)
+
+    def floor_inputs(kpw, cfw):
+        return (params["vae"], jnp.asarray(kpw), jnp.asarray(cfw), cam0)
+
+    # XLA compiles on one core and MediaPipe detects on one: the programs for
+    # the clip length the video promises compile beside the detection. A
+    # person seen in only part of the video gives a shorter clip; a window
+    # count that does not match compiles again after detection.
+    early, nw_early = {}, None
+    n_video = info.num_frames - args.start_frame
+    if args.max_frames is not None:
+        n_video = min(n_video, args.max_frames)
+    t30 = len(vio.resample_indices(n_video, info.fps, vio.MODEL_FPS)[0]) if n_video >= 1 else 0
+    if t30 >= MIN_FRAMES:
+        nw_early = P.padded_windows(t30, W, S)
+        L = feat.NUM_LANDMARKS
+        kpw0, cfw0 = np.zeros((nw_early, W, L, 2), np.float32), np.zeros((nw_early, W, L), np.float32)
+        early["capture"] = P.compile_async(capture_fn, *P.abstract(capture_inputs(kpw0, cfw0, cam0)))
+        if not use_extrinsics:
+            early["joints"] = P.compile_async(joints_fn, *P.abstract(floor_inputs(kpw0, cfw0)))
+        log(f"  compiling the capture for {nw_early} windows beside the detection")
+
+    def compiled(name, fn, inputs, nw):
+        """The early program if it was built for these shapes, else a compile now."""
+        if name in early and nw == nw_early:
+            exe = early[name].result()
+            if name == "capture":
+                timings["compile capture (beside detection)"] = round(early[name].wall_s, 3)
+            return exe
+        if name in early:
+            log(f"  {nw} windows, not {nw_early}: compiling again")
+        return jax.jit(fn).lower(*inputs).compile()
 
     with stage("detect 2D", timings, log):
         cache = os.path.join(args.out, "detections.npz")
@@ -137,48 +190,28 @@ def run(args, log=print) -> dict:
     det30 = vdet.resample_detections(det, vio.MODEL_FPS)
     if det30.num_frames < MIN_FRAMES:
         raise vdet.NoPersonError(f"only {det30.num_frames} frames with the person (at 30 fps); need {MIN_FRAMES}")
-
-    with stage("load models", timings, log):
-        paths = P.default_model_paths()
-        for k in ("vae", "denoiser", "policy"):
-            if getattr(args, k):
-                paths[k] = getattr(args, k)
-        models, params = P.load_models(paths["vae"], paths["denoiser"], paths["policy"])
     log(f"  camera: {cam_desc}")
-    cfg = P.default_config().copy_and_resolve_references()
-    cfg.mode, cfg.num_steps, cfg.physics_steps = args.mode, args.steps, args.physics_steps
-    cfg.hypotheses, cfg.physics = args.hypotheses, args.physics
-    if args.smooth is not None:
-        cfg.smooth_sigma = args.smooth
-    if args.reset_distance is not None:
-        cfg.fail_distance = args.reset_distance
-    W, S = models.window, int(cfg.stride)
     kp2d, conf = np.asarray(det30.kp2d, np.float32), np.asarray(det30.conf, np.float32)
-    kpw, cfw = P.window_batch(kp2d, conf, W, S, P.padded_windows(len(kp2d), W, S))
+    nw = P.padded_windows(len(kp2d), W, S)
+    kpw, cfw = P.window_batch(kp2d, conf, W, S, nw)
     T = kp2d.shape[0]
 
     with stage("floor and camera", timings, log):
-        if args.calib and args.calib_extrinsics:
+        if use_extrinsics:
             cam, cam_info = cam0, {"source": "calibration extrinsics"}
         else:
-            _, encode, _ = vaelib.make_vae(models.vae_cfg)
-            feats = jax.vmap(feat.make_features, in_axes=(0, 0, None))(jnp.asarray(kpw), jnp.asarray(cfw), cam0)
-            mu, _ = encode(params["vae"], feats)
-            x = P.stitch(np.asarray(mu), T, S)
-            off, lm = feat.default_offsets(np.asarray(models.spec.shape))
-            J, L = (np.asarray(a) for a in feat.camera_joints(jnp.asarray(x), off, lm))
+            fi = floor_inputs(kpw, cfw)
+            J, L = (P.stitch(np.asarray(a), T, S) for a in compiled("joints", joints_fn, fi, nw)(*fi))
             fl = world.estimate_floor(J, L, vio.MODEL_FPS, valid=np.asarray(det30.detected) | (conf.max(-1) > 0.3))
             cam, cam_info = world.world_camera(cam0, fl["normal"], fl["offset"], origin_cam=J[0, 0])
             cam_info.update(source="estimated from the feet", stance_frames=fl["stance_frames"])
         log("  " + ", ".join(f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}" for k, v in cam_info.items()))
 
-    capture = jax.jit(P.make_capture(models, cfg))
-    camb = jax.tree.map(lambda a: jnp.asarray(a)[None], cam)
-    inputs = (params, jax.random.PRNGKey(args.seed), jnp.asarray(kpw)[None], jnp.asarray(cfw)[None], camb)
+    inputs = capture_inputs(kpw, cfw, cam)
     with stage("compile capture", timings, log):
-        compiled = capture.lower(*inputs).compile()
+        exe = compiled("capture", capture_fn, inputs, nw)
     with stage("capture (physics-guided diffusion)", timings, log):
-        out = jax.block_until_ready(compiled(*inputs))
+        out = jax.block_until_ready(exe(*inputs))
         log(f"  {P.num_windows(T, W, S)} windows (padded to {kpw.shape[0]}) of {W} frames, mode {cfg.mode}, "
             f"T = {cfg.num_steps}, s = {cfg.physics_steps}, hypotheses {cfg.hypotheses}, "
             f"physics {P.resolve_physics(cfg.physics)}")
@@ -193,10 +226,12 @@ def run(args, log=print) -> dict:
         w = np.clip((t_dst - t_src[i0]) / np.maximum(t_src[i1] - t_src[i0], 1e-9), 0.0, 1.0)
         lerp = lambda a: a[i0] + (a[i1] - a[i0]) * w.reshape(-1, *([1] * (a.ndim - 1)))  # noqa: E731
         near = lambda a: a[np.where(w < 0.5, i0, i1)]  # noqa: E731
-        rm30, root30 = (np.asarray(a) for a in hu.pose_from_qpos(spec, jnp.asarray(o["qpos"])))
-        rotmats = np.asarray(rot.rot6d_to_matrix(jnp.asarray(lerp(np.asarray(rot.matrix_to_rot6d(jnp.asarray(rm30)))))))
+        # jitted: op-by-op these took 7 s on a 2-core CPU, mostly compiling each op
+        to_pose = jax.jit(lambda q: (lambda rm, t: (rot.matrix_to_rot6d(rm), t))(*hu.pose_from_qpos(spec, q)))
+        to_qpos = jax.jit(lambda r6, t: (lambda rm: (rm, hu.qpos_from_pose(spec, rm, t)))(rot.rot6d_to_matrix(r6)))
+        r6_30, root30 = (np.asarray(a) for a in to_pose(jnp.asarray(o["qpos"])))
         root = lerp(root30)
-        qpos = np.asarray(hu.qpos_from_pose(spec, jnp.asarray(rotmats), jnp.asarray(root)))
+        rotmats, qpos = (np.asarray(a) for a in to_qpos(jnp.asarray(lerp(r6_30)), jnp.asarray(root)))
         joints = lerp(o["joints"])
         success, contacts = near(o["success"]).astype(bool), near(o["contacts"]).astype(bool)
         frames = np.rint(np.asarray(det.frame_time) * info.fps).astype(int)

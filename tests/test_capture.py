@@ -262,12 +262,24 @@ def test_infer_cli_on_the_demo_clip(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert 0.0 <= summary["success_rate"] <= 1.0
     assert set(summary["timings_s"]) >= {"detect 2D", "compile capture", "capture (physics-guided diffusion)"}
+    # the capture compiled beside the detection, for the window count the video promised
+    assert summary["timings_s"]["compile capture (beside detection)"] > 0
     cap = summary["capture"]
     assert cap["hypotheses"] == 1 and cap["kept_hypothesis"] == [0] * cap["windows"]
     assert cap["physics"] == "auto" and cap["physics_engine"] == P.resolve_physics("auto")
     # feet near the floor: the lowest foot joint over the clip is within 15 cm of z = 0
     feet = mot["joints"][:, [7, 8, 10, 11], 2]
     assert -0.05 < np.median(feet.min(-1)) < 0.15
+
+    # The same detections where the video promises more frames (8 windows, not 4):
+    # the early program does not fit, the capture compiles again and gives the same motion.
+    rc = infer.main(["--video", DEMO, "--calib", CALIB, "--out", str(out), "--start-frame", "50",
+                     "--reuse-detections", "--quiet", "--no-compile-cache", "--no-render", "--no-overlay"])  # fmt: skip
+    assert rc == 0
+    again = json.loads((out / "summary.json").read_text())
+    assert "compile capture (beside detection)" not in again["timings_s"]
+    assert again["capture"]["windows"] == cap["windows"] == 4
+    np.testing.assert_array_equal(np.load(out / "qpos.npy"), q)
 
 
 def test_infer_cli_errors(tmp_path, capsys):

@@ -430,6 +430,61 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
     return capture
 
 
+def make_kinematic_joints(models: Models):
+    """``joints(vae_params, kp2d, conf, camera) -> (J, L)``: the VAE mean's camera-frame FK (pure; jit it).
+
+    kp2d [NW, W, L, 2], conf [NW, W, L] (``window_batch``), one camera.
+    Returns joints [NW, W, 24, 3] and landmarks [NW, W, L, 3]; ``stitch``
+    them to a clip's frames. The floor estimate (``world.estimate_floor``)
+    reads these, before the capture runs. FK is per frame, so stitching
+    before or after it gives the same frames.
+    """
+    _, encode, _ = vaelib.make_vae(models.vae_cfg)
+    offsets, lm_off = feat.default_offsets(np.asarray(models.spec.shape))
+
+    def joints(vae_params, kp2d, conf, camera):
+        feats = jax.vmap(feat.make_features, in_axes=(0, 0, None))(kp2d, conf, camera)
+        mu, _ = encode(vae_params, feats)
+        return feat.camera_joints(mu, offsets, lm_off)
+
+    return joints
+
+
+def compile_async(fn, *args):
+    """Lower and compile ``jax.jit(fn)`` for ``args`` (arrays or ``jax.ShapeDtypeStruct``s) in a thread.
+
+    Returns a ``concurrent.futures.Future`` of the compiled executable:
+    XLA compiles on one core, so host work (e.g. 2D detection) can run
+    beside it. ``.result()`` re-raises a failed compile; ``future.wall_s``
+    is the compile's wall time once it is done. The thread is not a daemon:
+    a process that fails meanwhile exits when the compile ends.
+    """
+    import concurrent.futures
+    import threading
+    import time
+
+    fut: concurrent.futures.Future = concurrent.futures.Future()
+
+    def work():
+        t = time.time()
+        try:
+            exe = jax.jit(fn).lower(*args).compile()
+        except BaseException as e:  # noqa: BLE001 - handed to the caller
+            fut.wall_s = time.time() - t
+            fut.set_exception(e)
+        else:
+            fut.wall_s = time.time() - t
+            fut.set_result(exe)
+
+    threading.Thread(target=work, name="mjxmocap-compile").start()
+    return fut
+
+
+def abstract(tree):
+    """``jax.ShapeDtypeStruct`` leaves of a pytree of arrays (what ``compile_async`` lowers for)."""
+    return jax.tree.map(lambda a: jax.ShapeDtypeStruct(np.shape(a), jnp.result_type(a)), tree)
+
+
 # ---------------------------------------------------------------------------
 # Windows of a clip and their stitching (host side)
 # ---------------------------------------------------------------------------
