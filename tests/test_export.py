@@ -1,5 +1,7 @@
 """Output writers on tiny synthetic captures: golden metrics, file round trips, then videos and pictures."""
 
+import copy
+import dataclasses
 import json
 import os
 import warnings
@@ -381,6 +383,24 @@ def test_render_side_view(tmp_path, spec):
     # MUJOCO_GL=egl (conftest) renders on this CPU-only machine; elsewhere the fallback must say so.
     assert used == "mujoco" or any("falling back" in str(w.message) for w in caught)
     _check_side_video(out)
+
+
+def test_render_shadow_follows_the_humanoid(tmp_path, spec):
+    # 6 m from the origin, beyond the reach of a light that stays where the model put it
+    q = rest_qpos(spec, 2, speed=0.0)
+    q[:, :2] += (6.0, -4.0)
+    dark = copy.deepcopy(spec.model)
+    dark.light_castshadow[:] = False
+    frames = []
+    for name, s in (("shadow", spec), ("none", dataclasses.replace(spec, model=dark))):
+        if render_side_view(tmp_path / f"{name}.mp4", q, FPS, s, width=160, height=120, progress=False) != "mujoco":
+            pytest.skip("no OpenGL here (the fallback draws no shadow)")
+        frames.append(_frames(tmp_path / f"{name}.mp4")[0].astype(float))
+    # the shadow darkens the floor at the feet (lower half: 65 px by > 25 levels; a light
+    # left at the origin: none), and nothing above the floor changes
+    diff = (frames[1] - frames[0]).mean(-1)
+    assert (diff[60:] > 25).sum() > 30, (diff[60:] > 25).sum()
+    assert np.abs(diff[:40]).mean() < 1.0
 
 
 def test_render_falls_back_without_gl(tmp_path, spec, monkeypatch):
