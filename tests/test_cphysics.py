@@ -67,12 +67,12 @@ def test_stepper_equals_mj_step_under_jit_and_vmap(spec):
 
 def test_unsupported_models_are_refused(spec):
     with pytest.raises(ValueError, match="geom ids"):
-        cphysics.with_actuator_sensors(spec.model, spec.xml, contact_geoms=(4,), floor_geom=spec.model.ngeom)
+        cphysics.with_step_sensors(spec.model, spec.xml, contact_geoms=(4,), floor_geom=spec.model.ngeom)
     with pytest.raises(ValueError, match="XML"):
-        cphysics.with_actuator_sensors(spec.model, "<mujoco><worldbody/></mujoco>")
+        cphysics.with_step_sensors(spec.model, "<mujoco><worldbody/></mujoco>")
     with pytest.raises(ValueError, match="sensors"):
-        m = cphysics.with_actuator_sensors(spec.model, spec.xml)
-        cphysics.with_actuator_sensors(m, spec.xml)
+        m = cphysics.with_step_sensors(spec.model, spec.xml)
+        cphysics.with_step_sensors(m, spec.xml)
 
 
 def test_bad_physics_name_is_a_clear_error(spec):

@@ -61,8 +61,11 @@ class CState:
     touching: jax.Array  # [ncontact] bool: each contact geom of make_stepper touches the floor (last substep)
 
 
-def with_actuator_sensors(model: mujoco.MjModel, xml: str, contact_geoms=(), floor_geom: int = -1) -> mujoco.MjModel:
-    """The model compiled again from its XML with an ``actuatorfrc`` sensor per actuator.
+def with_step_sensors(model: mujoco.MjModel, xml: str, contact_geoms=(), floor_geom: int = -1) -> mujoco.MjModel:
+    """The model compiled again from its XML with the sensors the stepper reads.
+
+    An ``actuatorfrc`` sensor per actuator, then a ``contact`` sensor per
+    contact geom.
 
     Sensors do not change the dynamics; they make the rollout return
     MuJoCo's own actuator_force of each step (computed, as in MJX, from the
@@ -121,7 +124,7 @@ def make_stepper(model: mujoco.MjModel, xml: str, substeps: int, nthread: int = 
     reaches the host once with the whole batch, which ``mujoco.rollout``
     splits over ``nthread`` threads (0 = every core this process may use).
     """
-    model = with_actuator_sensors(model, xml, tuple(int(g) for g in contact_geoms), int(floor_geom))
+    model = with_step_sensors(model, xml, tuple(int(g) for g in contact_geoms), int(floor_geom))
     nc = len(contact_geoms)
     nthread = int(nthread) or default_threads()
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
