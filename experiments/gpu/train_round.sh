@@ -7,6 +7,8 @@
 # Carry [".whl", "gpu_in"]; the carry limit is 64 MiB with the tracked files, so leave
 # pyopengl out of .whl (training renders nothing; mujoco imports GL inside try/except).
 # TRAIN_ARGS is appended to the policy trainer (e.g. "--set ppo.num_evals=200").
+# VAE_SET / DN_SET are appended to the lifting trainers' --set, e.g. a wider camera aim
+# (experiments/lifting_camera_aim.py): VAE_SET="obs.camera.yaw_jitter_deg=10 obs.camera.pitch_jitter_deg=5".
 # LIFT=0 skips the lifting trainers (the policy gets the whole GPU: 31 k env
 # steps/s on an H200 alone, 23 k on an H100 with them beside it).
 set -u
@@ -33,7 +35,7 @@ if [ "${LIFT:-1}" = 1 ]; then
   vae_done() { python3 -c "import json,sys; sys.exit(0 if 'heldout' in json.load(open('/tmp/lift/vae_latest.json')) else 1)" 2>/dev/null; }
   if ! vae_done; then
     timeout $((end - SECONDS)) python3 -m mjxmocap.models.train_vae --config experiments/vae_gpu.py \
-      --out /tmp/lift --set train.ckpt_every=1000 train.steps=${VAE_STEPS:-20000}
+      --out /tmp/lift --set train.ckpt_every=1000 train.steps=${VAE_STEPS:-20000} ${VAE_SET:-}
   fi
   if vae_done && [ $((end - SECONDS)) -gt 60 ]; then
     timeout $((end - SECONDS)) python3 -m mjxmocap.models.train_denoiser --config experiments/denoiser_gpu.py \
