@@ -44,6 +44,9 @@ import sys  # noqa: E402
 import time  # noqa: E402
 
 MIN_FRAMES = 15  # 0.5 s at 30 fps
+# below this share of detected frames with every landmark in the image, warn: with 10 % of the
+# landmarks out of frame the lifting's held-out PA-MPJPE was 55.5 mm, not 40.8 (lifting_camera_aim.json)
+WHOLE_BODY_WARN = 0.9
 
 
 class InputError(ValueError):
@@ -187,6 +190,10 @@ def run(args, log=print) -> dict:
         det = vdet.trim(det)
         n_det = int(det.detected.sum())
         log(f"  person in {n_det} of {det.num_frames} frames (after trimming to the detected span)")
+        whole_body = float(det.in_image().all(-1)[det.detected].mean()) if n_det else 0.0
+        if whole_body < WHOLE_BODY_WARN:
+            log(f"  warning: part of the body is outside the image in {100 * (1 - whole_body):.0f} % of the "
+                "detected frames; the 3D estimate is weaker there (README: 'Getting a good capture')")
     det30 = vdet.resample_detections(det, vio.MODEL_FPS)
     if det30.num_frames < MIN_FRAMES:
         raise vdet.NoPersonError(f"only {det30.num_frames} frames with the person (at 30 fps); need {MIN_FRAMES}")
@@ -259,7 +266,8 @@ def run(args, log=print) -> dict:
     summary = {
         "video": os.path.abspath(args.video), "frames": int(len(frames)), "fps": fps,
         "first_frame": int(frames[0]), "last_frame": int(frames[-1]),
-        "detected_share": float(np.mean(det.detected)), "success_rate": float(np.mean(success)),
+        "detected_share": float(np.mean(det.detected)), "whole_body_in_image_share": whole_body,
+        "success_rate": float(np.mean(success)),
         "quality": quality, "camera": {"intrinsics": cam_desc, **cam_info},
         "capture": {**cfg.to_dict(), "physics_engine": P.resolve_physics(cfg.physics), "windows": int(kpw.shape[0]),
                     "window": W,

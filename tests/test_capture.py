@@ -13,6 +13,7 @@ from mjxmocap.capture import pipeline as P
 from mjxmocap.capture import world
 from mjxmocap.models import denoiser as dn
 from mjxmocap.motion.bank import MotionBank
+from mjxmocap.video import detect as vdet
 from mjxmocap.vision import features as feat
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -261,6 +262,8 @@ def test_infer_cli_on_the_demo_clip(tmp_path):
     assert q.shape[0] == mot["joints"].shape[0] and np.all(np.isfinite(q))
     summary = json.loads((out / "summary.json").read_text())
     assert 0.0 <= summary["success_rate"] <= 1.0
+    det = vdet.trim(vdet.load_detections(out / "detections.npz"))
+    assert summary["whole_body_in_image_share"] == float(det.in_image().all(-1)[det.detected].mean())
     assert set(summary["timings_s"]) >= {"detect 2D", "compile capture", "capture (physics-guided diffusion)"}
     # the capture compiled beside the detection, for the window count the video promised
     assert summary["timings_s"]["compile capture (beside detection)"] > 0

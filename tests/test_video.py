@@ -35,6 +35,7 @@ from mjxmocap.video import (
     save_detections,
     trim,
 )
+from mjxmocap.video import detect as vdet
 
 DEMO = Path(__file__).resolve().parents[1] / "assets" / "video" / "sports2d_demo.mp4"
 
@@ -123,6 +124,17 @@ def _synthetic_detections(detected, fps=10.0, vis=0.8) -> Detections:
 # Frames: 0 1 | 2 3 | 4 5 6 | 7 | 8 .. 14 | 15 | 16 17
 #         lead  det   gap 3  det  gap 7    det  trail
 _PATTERN = [0, 0, 1, 1, 0, 0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 1, 0, 0]
+
+
+def test_in_image_flags_landmarks_outside_the_frame_and_undetected_ones():
+    det = _synthetic_detections([1] * 70 + [0] * 2)  # x = 10 t + j px on a 640 px wide image
+    ours = np.asarray(vdet._OURS)
+    inside = det.in_image()
+    assert inside.shape == (72, len(ours))
+    t = np.arange(72)[:, None]
+    np.testing.assert_array_equal(inside[:70], (10 * t + ours)[:70] < 640)
+    assert not inside[70:].any()  # NaN landmarks of undetected frames
+    assert inside[:60].all() and not inside[66:70].any()
 
 
 def test_fill_missing_interpolates_gaps_and_holds_ends():

@@ -219,6 +219,12 @@ class Detections:
         """[T, 23] confidences (visibility) in our landmark order."""
         return self.visibility33[:, _OURS]
 
+    def in_image(self) -> np.ndarray:
+        """[T, 23] bool: each of our landmarks lies inside the image (False where NaN)."""
+        x, y = self.kp2d[..., 0], self.kp2d[..., 1]
+        with np.errstate(invalid="ignore"):
+            return (x >= 0) & (x < self.width) & (y >= 0) & (y < self.height)
+
 
 def _gap_lengths(detected: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(previous detected index or -1, next detected index or T, run length of each gap) per frame."""
