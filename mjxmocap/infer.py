@@ -47,6 +47,10 @@ MIN_FRAMES = 15  # 0.5 s at 30 fps
 # below this share of detected frames with every landmark in the image, warn: with 10 % of the
 # landmarks out of frame the lifting's held-out PA-MPJPE was 55.5 mm, not 40.8 (lifting_camera_aim.json)
 WHOLE_BODY_WARN = 0.9
+# a clip this many windows (of 32 frames) shorter than the video promised reuses the
+# program compiled beside the detection, padded: on the 2-core CPU a window costs ~0.3 s
+# to capture and a compile ~25 s
+EARLY_SLACK_WINDOWS = 8
 
 
 class InputError(ValueError):
@@ -151,8 +155,10 @@ def run(args, log=print) -> dict:
 
     # XLA compiles on one core and MediaPipe detects on one: the programs for
     # the clip length the video promises compile beside the detection. A
-    # person seen in only part of the video gives a shorter clip; a window
-    # count that does not match compiles again after detection.
+    # person seen in only part of the video gives a shorter clip: up to
+    # EARLY_SLACK_WINDOWS fewer windows, it is padded to the early programs'
+    # count (padding windows come after the clip's: its frames are the same);
+    # fewer still, the programs compile again after detection.
     early, nw_early = {}, None
     n_video = info.num_frames - args.start_frame
     if args.max_frames is not None:
@@ -167,16 +173,17 @@ def run(args, log=print) -> dict:
             early["joints"] = P.compile_async(joints_fn, *P.abstract(floor_inputs(kpw0, cfw0)))
         log(f"  compiling the capture for {nw_early} windows beside the detection")
 
-    def compiled(name, fn, inputs, nw):
+    def compiled(name, fn, inputs):
         """The early program if it was built for these shapes, else a compile now."""
-        if name in early and nw == nw_early:
+        if name in early and inputs[2 if name == "capture" else 1].shape == early_shape(name):
             exe = early[name].result()
             if name == "capture":
                 timings["compile capture (beside detection)"] = round(early[name].wall_s, 3)
             return exe
-        if name in early:
-            log(f"  {nw} windows, not {nw_early}: compiling again")
         return jax.jit(fn).lower(*inputs).compile()
+
+    def early_shape(name):
+        return (1, nw_early, W, feat.NUM_LANDMARKS, 2) if name == "capture" else (nw_early, W, feat.NUM_LANDMARKS, 2)
 
     with stage("detect 2D", timings, log):
         cache = os.path.join(args.out, "detections.npz")
@@ -200,6 +207,10 @@ def run(args, log=print) -> dict:
     log(f"  camera: {cam_desc}")
     kp2d, conf = np.asarray(det30.kp2d, np.float32), np.asarray(det30.conf, np.float32)
     nw = P.padded_windows(len(kp2d), W, S)
+    if nw_early is not None and nw <= nw_early <= nw + EARLY_SLACK_WINDOWS:
+        nw = nw_early
+    elif nw_early is not None:
+        log(f"  {nw} windows, not {nw_early}: compiling again")
     kpw, cfw = P.window_batch(kp2d, conf, W, S, nw)
     T = kp2d.shape[0]
 
@@ -208,7 +219,7 @@ def run(args, log=print) -> dict:
             cam, cam_info = cam0, {"source": "calibration extrinsics"}
         else:
             fi = floor_inputs(kpw, cfw)
-            J, L = (P.stitch(np.asarray(a), T, S) for a in compiled("joints", joints_fn, fi, nw)(*fi))
+            J, L = (P.stitch(np.asarray(a), T, S) for a in compiled("joints", joints_fn, fi)(*fi))
             fl = world.estimate_floor(J, L, vio.MODEL_FPS, valid=np.asarray(det30.detected) | (conf.max(-1) > 0.3))
             cam, cam_info = world.world_camera(cam0, fl["normal"], fl["offset"], origin_cam=J[0, 0])
             cam_info.update(source="estimated from the feet", stance_frames=fl["stance_frames"])
@@ -216,7 +227,7 @@ def run(args, log=print) -> dict:
 
     inputs = capture_inputs(kpw, cfw, cam)
     with stage("compile capture", timings, log):
-        exe = compiled("capture", capture_fn, inputs, nw)
+        exe = compiled("capture", capture_fn, inputs)
     with stage("capture (physics-guided diffusion)", timings, log):
         out = jax.block_until_ready(exe(*inputs))
         log(f"  {P.num_windows(T, W, S)} windows (padded to {kpw.shape[0]}) of {W} frames, mode {cfg.mode}, "

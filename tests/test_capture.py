@@ -246,7 +246,7 @@ def test_keep_hypotheses_takes_every_leaf_from_the_kept_row():
 
 # -- the CLI end to end on a few seconds of the bundled clip ----------------------------
 @pytest.mark.slow
-def test_infer_cli_on_the_demo_clip(tmp_path):
+def test_infer_cli_on_the_demo_clip(tmp_path, monkeypatch):
     from mjxmocap import infer
     from mjxmocap.export import read_motion_npz
 
@@ -274,15 +274,18 @@ def test_infer_cli_on_the_demo_clip(tmp_path):
     feet = mot["joints"][:, [7, 8, 10, 11], 2]
     assert -0.05 < np.median(feet.min(-1)) < 0.15
 
-    # The same detections where the video promises more frames (8 windows, not 4):
-    # the early program does not fit, the capture compiles again and gives the same motion.
-    rc = infer.main(["--video", DEMO, "--calib", CALIB, "--out", str(out), "--start-frame", "50",
-                     "--reuse-detections", "--quiet", "--no-compile-cache", "--no-render", "--no-overlay"])  # fmt: skip
-    assert rc == 0
-    again = json.loads((out / "summary.json").read_text())
-    assert "compile capture (beside detection)" not in again["timings_s"]
-    assert again["capture"]["windows"] == cap["windows"] == 4
-    np.testing.assert_array_equal(np.load(out / "qpos.npy"), q)
+    # The same detections where the video promises more frames (8 windows, not 4): the clip is
+    # padded to the early program's 8 windows; with no slack the capture compiles again for 4.
+    # Padding windows come after the clip's, so both give the first run's motion exactly.
+    rerun = ["--video", DEMO, "--calib", CALIB, "--out", str(out), "--start-frame", "50", "--reuse-detections",
+             "--quiet", "--no-compile-cache", "--no-render", "--no-overlay"]  # fmt: skip
+    for slack, windows, early in ((infer.EARLY_SLACK_WINDOWS, 8, True), (0, 4, False)):
+        monkeypatch.setattr(infer, "EARLY_SLACK_WINDOWS", slack)
+        assert infer.main(rerun) == 0
+        again = json.loads((out / "summary.json").read_text())
+        assert ("compile capture (beside detection)" in again["timings_s"]) == early
+        assert again["capture"]["windows"] == windows
+        np.testing.assert_array_equal(np.load(out / "qpos.npy"), q)
 
 
 def test_infer_cli_errors(tmp_path, capsys):
