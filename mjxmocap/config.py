@@ -9,6 +9,10 @@ import importlib.util
 
 import ml_collections
 
+# Simulators of the capture's humanoid (``capture.pipeline.resolve_physics``); here so that
+# the CLI parsers can list them without importing the pipeline.
+CAPTURE_PHYSICS = ("auto", "mjx", "mujoco_c")
+
 
 def load_config_file(path: str) -> ml_collections.ConfigDict:
     """``get_config()`` of a Python config file (experiments/*.py)."""

@@ -294,6 +294,7 @@ def run(args, log=print) -> dict:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from mjxmocap.config import CAPTURE_PHYSICS
     ap = argparse.ArgumentParser(prog="python -m mjxmocap.infer", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     ap.add_argument("--video", required=True, help="input video (anything OpenCV decodes)")
@@ -315,7 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--reset-distance", type=float, default=None,
                     help="m, mean body distance to the estimate at which a frame fails and the humanoid is "
                          "re-initialised there (default: the capture config's fail_distance)")
-    ap.add_argument("--physics", default="auto", choices=["auto", "mjx", "mujoco_c"],
+    ap.add_argument("--physics", default="auto", choices=CAPTURE_PHYSICS,
                     help="simulator of the humanoid: auto (MuJoCo C on a CPU, MJX on a GPU), mjx, or mujoco_c "
                          "(CPU only); the same model and policy either way")
     ap.add_argument("--seed", type=int, default=0)

@@ -77,6 +77,7 @@ from mjxmocap.body import kinematics as kin
 from mjxmocap.body import rotations as rot
 from mjxmocap.camera import Camera
 from mjxmocap.capture import track as tracklib
+from mjxmocap.config import CAPTURE_PHYSICS
 from mjxmocap.models import denoiser as dn
 from mjxmocap.models import train_denoiser as td
 from mjxmocap.models import vae as vaelib
@@ -139,7 +140,7 @@ class Models:
     paths: dict
 
 
-PHYSICS = ("auto", "mjx", "mujoco_c")
+PHYSICS = CAPTURE_PHYSICS
 
 
 def resolve_physics(name: str, backend: str | None = None) -> str:
