@@ -166,24 +166,21 @@ def run(args, log=print) -> dict:
     t30 = len(vio.resample_indices(n_video, info.fps, vio.MODEL_FPS)[0]) if n_video >= 1 else 0
     if t30 >= MIN_FRAMES:
         nw_early = P.padded_windows(t30, W, S)
-        L = feat.NUM_LANDMARKS
-        kpw0, cfw0 = np.zeros((nw_early, W, L, 2), np.float32), np.zeros((nw_early, W, L), np.float32)
+        kpw0 = np.zeros((nw_early, W, feat.NUM_LANDMARKS, 2), np.float32)
+        cfw0 = np.zeros((nw_early, W, feat.NUM_LANDMARKS), np.float32)
         early["capture"] = P.compile_async(capture_fn, *P.abstract(capture_inputs(kpw0, cfw0, cam0)))
         if not use_extrinsics:
             early["joints"] = P.compile_async(joints_fn, *P.abstract(floor_inputs(kpw0, cfw0)))
         log(f"  compiling the capture for {nw_early} windows beside the detection")
 
-    def compiled(name, fn, inputs):
-        """The early program if it was built for these shapes, else a compile now."""
-        if name in early and inputs[2 if name == "capture" else 1].shape == early_shape(name):
+    def compiled(name, fn, inputs, nw):
+        """The early program if it was built for ``nw`` windows, else a compile now."""
+        if name in early and nw == nw_early:
             exe = early[name].result()
             if name == "capture":
                 timings["compile capture (beside detection)"] = round(early[name].wall_s, 3)
             return exe
         return jax.jit(fn).lower(*inputs).compile()
-
-    def early_shape(name):
-        return (1, nw_early, W, feat.NUM_LANDMARKS, 2) if name == "capture" else (nw_early, W, feat.NUM_LANDMARKS, 2)
 
     with stage("detect 2D", timings, log):
         cache = os.path.join(args.out, "detections.npz")
@@ -219,7 +216,7 @@ def run(args, log=print) -> dict:
             cam, cam_info = cam0, {"source": "calibration extrinsics"}
         else:
             fi = floor_inputs(kpw, cfw)
-            J, L = (P.stitch(np.asarray(a), T, S) for a in compiled("joints", joints_fn, fi)(*fi))
+            J, L = (P.stitch(np.asarray(a), T, S) for a in compiled("joints", joints_fn, fi, nw)(*fi))
             fl = world.estimate_floor(J, L, vio.MODEL_FPS, valid=np.asarray(det30.detected) | (conf.max(-1) > 0.3))
             cam, cam_info = world.world_camera(cam0, fl["normal"], fl["offset"], origin_cam=J[0, 0])
             cam_info.update(source="estimated from the feet", stance_frames=fl["stance_frames"])
@@ -227,7 +224,7 @@ def run(args, log=print) -> dict:
 
     inputs = capture_inputs(kpw, cfw, cam)
     with stage("compile capture", timings, log):
-        exe = compiled("capture", capture_fn, inputs)
+        exe = compiled("capture", capture_fn, inputs, nw)
     with stage("capture (physics-guided diffusion)", timings, log):
         out = jax.block_until_ready(exe(*inputs))
         log(f"  {P.num_windows(T, W, S)} windows (padded to {kpw.shape[0]}) of {W} frames, mode {cfg.mode}, "
