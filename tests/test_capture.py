@@ -306,6 +306,23 @@ def test_infer_cli_errors(tmp_path, capsys):
     assert "--reset-distance must be > 0" in capsys.readouterr().err
 
 
+def test_compile_async_builds_the_jit_program_and_reraises_its_error():
+    def f(x, y):
+        return {"s": jnp.sin(x) @ y, "n": x.sum()}
+
+    x, y = jnp.arange(6.0).reshape(2, 3), jnp.ones((3, 4))
+    fut = P.compile_async(f, *P.abstract((x, y)))
+    out, ref = fut.result()(x, y), jax.jit(f)(x, y)
+    assert fut.wall_s >= 0.0
+    np.testing.assert_array_equal(out["s"], ref["s"])
+    np.testing.assert_array_equal(out["n"], ref["n"])
+    with pytest.raises(TypeError):  # the shapes it was built for, and no others
+        fut.result()(x[:1], y)
+    bad = P.compile_async(f, *P.abstract((x, jnp.ones((4, 4)))))  # 2x3 @ 4x4
+    with pytest.raises(TypeError, match="dot_general"):
+        bad.result()
+
+
 def test_physics_engine_choice():
     assert P.resolve_physics("auto", "cpu") == "mujoco_c" and P.resolve_physics("auto", "gpu") == "mjx"
     assert P.resolve_physics("mjx", "cpu") == "mjx" and P.resolve_physics("mujoco_c", "cpu") == "mujoco_c"
