@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from experiments import _heldout as H
+from mjxmocap.camera import in_rectangle
 from mjxmocap.models import evaluate as ev
 from mjxmocap.models import train_denoiser as td
 from mjxmocap.models import train_vae as tv
@@ -60,7 +61,7 @@ def view_stats(cfg) -> dict:
         b = batch_fn(data, jax.random.fold_in(key, i), jnp.asarray(starts[i : i + B]))
         kp, cam = np.asarray(b["kp2d_clean"]), b["camera"]
         w, h = np.asarray(cam.width)[:, None, None], np.asarray(cam.height)[:, None, None]
-        ok = (kp[..., 0] >= 0) & (kp[..., 0] < w) & (kp[..., 1] >= 0) & (kp[..., 1] < h)  # [B, T, L]
+        ok = in_rectangle(kp, w, h)  # [B, T, L]
         centre = 0.5 * (kp.min(-2) + kp.max(-2))  # [B, T, 2]
         half = 0.5 * np.stack([np.asarray(cam.width), np.asarray(cam.height)], -1)[:, None]
         inside.append(ok.mean((1, 2)))

@@ -133,10 +133,19 @@ def project(cam: Camera, points_world: jax.Array) -> tuple[jax.Array, jax.Array]
     return project_camera_points(cam, pc), pc[..., 2]
 
 
+def in_rectangle(pixels, width, height):
+    """[...] bool: pixel coordinates inside a width x height image (pixel centres at integers).
+
+    numpy or JAX arrays; NaN coordinates are outside. ``width`` / ``height``
+    broadcast against ``pixels[..., 0]``.
+    """
+    u, v = pixels[..., 0], pixels[..., 1]
+    return (u >= -0.5) & (v >= -0.5) & (u <= width - 0.5) & (v <= height - 0.5)
+
+
 def in_image(cam: Camera, pixels: jax.Array, depth: jax.Array) -> jax.Array:
     """[...] bool: in front of the camera and inside the image rectangle."""
-    u, v = pixels[..., 0], pixels[..., 1]
-    return (depth > 0) & (u >= -0.5) & (v >= -0.5) & (u <= cam.width - 0.5) & (v <= cam.height - 0.5)
+    return (depth > 0) & in_rectangle(pixels, cam.width, cam.height)
 
 
 def _normalize(v: jax.Array) -> jax.Array:

@@ -221,9 +221,10 @@ class Detections:
 
     def in_image(self) -> np.ndarray:
         """[T, 23] bool: each of our landmarks lies inside the image (False where NaN)."""
-        x, y = self.kp2d[..., 0], self.kp2d[..., 1]
+        from mjxmocap.camera.pinhole import in_rectangle
+
         with np.errstate(invalid="ignore"):
-            return (x >= 0) & (x < self.width) & (y >= 0) & (y < self.height)
+            return np.asarray(in_rectangle(self.kp2d, self.width, self.height))
 
 
 def _gap_lengths(detected: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
