@@ -78,6 +78,18 @@ def _parse_box(s: str | None):
     return box
 
 
+def _prepare_out(out: str) -> None:
+    """Create ``--out`` (and its parents) and check it takes files, before any long stage."""
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise InputError(f"--out {out!r} is a file, not a directory")
+    try:
+        os.makedirs(out, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"--out {out!r} cannot be created ({e.strerror})") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise InputError(f"--out {out!r} is not writable")
+
+
 def intrinsics(args, width: int, height: int):
     """The full image's camera (intrinsics; extrinsics identity) and a description."""
     from mjxmocap.camera import camera_from_fov, load_calib_toml, make_camera
@@ -120,7 +132,7 @@ def run(args, log=print) -> dict:
     from mjxmocap.vision import features as feat
 
     timings: dict = {}
-    os.makedirs(args.out, exist_ok=True)
+    _prepare_out(args.out)
     if not args.no_compile_cache:
         log(f"compile cache: {P.enable_compile_cache()}")
     info = vio.read_video_info(args.video)
@@ -133,7 +145,10 @@ def run(args, log=print) -> dict:
         for k in ("vae", "denoiser", "policy"):
             if getattr(args, k):
                 paths[k] = getattr(args, k)
-        models, params = P.load_models(paths["vae"], paths["denoiser"], paths["policy"])
+        try:
+            models, params = P.load_models(paths["vae"], paths["denoiser"], paths["policy"])
+        except (ValueError, KeyError, TypeError, OSError) as e:  # a wrong or damaged --vae / --denoiser / --policy
+            raise InputError(f"cannot load the models: {e}") from None
     cfg = P.default_config().copy_and_resolve_references()
     cfg.mode, cfg.num_steps, cfg.physics_steps = args.mode, args.steps, args.physics_steps
     cfg.hypotheses, cfg.physics = args.hypotheses, args.physics
@@ -334,6 +349,8 @@ def main(argv=None) -> int:
     from mjxmocap.video.io import VideoError
 
     try:
+        if args.start_frame < 0:
+            raise InputError(f"--start-frame must be >= 0, got {args.start_frame}")
         if args.max_frames is not None and args.max_frames < 1:
             raise InputError("--max-frames must be >= 1")
         if args.hypotheses < 1:

@@ -304,6 +304,22 @@ def test_infer_cli_errors(tmp_path, capsys):
     assert "--smooth" in capsys.readouterr().err
     assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--reset-distance", "0"]) == 2
     assert "--reset-distance must be > 0" in capsys.readouterr().err
+    assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--start-frame", "-5"]) == 2
+    assert "--start-frame must be >= 0" in capsys.readouterr().err
+    # --out: a file, or a folder that cannot be made, fails before any long stage
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    assert infer.main(["--video", DEMO, "--out", str(afile)]) == 2
+    assert "is a file, not a directory" in capsys.readouterr().err
+    assert infer.main(["--video", DEMO, "--out", str(afile / "sub")]) == 2
+    assert "cannot be created" in capsys.readouterr().err
+    # weights of the wrong kind, or missing, name the file instead of a traceback
+    vae = os.path.join(REPO, "assets", "models", "vae.msgpack")
+    args = ["--video", DEMO, "--out", str(tmp_path), "--no-compile-cache"]
+    assert infer.main([*args, "--policy", vae]) == 2
+    assert "is not a tracking policy checkpoint" in capsys.readouterr().err
+    assert infer.main([*args, "--vae", str(tmp_path / "nope.msgpack")]) == 2
+    assert "not found" in capsys.readouterr().err
 
 
 def test_compile_async_builds_the_jit_program_and_reraises_its_error():

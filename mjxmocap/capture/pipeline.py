@@ -166,9 +166,17 @@ def load_models(vae: str, denoiser: str, policy: str) -> tuple[Models, dict]:
     for p in (vae_path, denoiser_path, policy_path):
         if not os.path.exists(p) or not os.path.exists(os.path.splitext(p)[0] + ".json"):
             raise ValueError(f"model file {p!r} (and its .json beside it) not found")
-    vae_cfg, vae_params = td.load_vae(vae_path)
-    dn_cfg, dn_params, _ = td.load_denoiser(denoiser_path)
-    pcfg, pparams, obs, act, _ = peval.load_policy(policy_path)
+
+    def load(kind, loader, p):
+        try:
+            return loader(p)
+        except (KeyError, ValueError, TypeError, AttributeError) as e:  # another kind of file, or damaged
+            why = f"{type(e).__name__}: {str(e)[:120]}"
+            raise ValueError(f"{p!r} is not a {kind} checkpoint of mjxmocap ({why})") from None
+
+    vae_cfg, vae_params = load("VAE", td.load_vae, vae_path)
+    dn_cfg, dn_params, _ = load("denoiser", td.load_denoiser, denoiser_path)
+    pcfg, pparams, obs, act, _ = load("tracking policy", peval.load_policy, policy_path)
     if int(dn_cfg.model.window) != int(vae_cfg.window):
         raise ValueError(f"denoiser window {dn_cfg.model.window} != VAE window {vae_cfg.window}")
     spec = hu.build(pcfg.env.humanoid)
