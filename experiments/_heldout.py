@@ -62,12 +62,15 @@ def parse_list(text: str, conv=str) -> list:
     return [conv(t) for t in text.split(",") if t]
 
 
-def capture_sweep(field: str, label: str, values, modes, seeds, max_frames: int = 300, batch: int = 16) -> dict:
+def capture_sweep(field: str, label: str, values, modes, seeds, max_frames: int = 300, batch: int = 16,
+                  conv=float, per_frame: bool = False) -> dict:  # fmt: skip
     """``mjxmocap.evaluate``'s bank table for every (seed, mode, value of ``config.<field>``).
 
     A seed draws the observations and the capture's key. Returns {"runs":
     {"seed=S/MODE/LABEL=V": {seed, mode, LABEL: V, overall, clips, wall_s}},
-    "clips", "frames"}.
+    "clips", "frames"}. ``conv`` turns a value into the field's type;
+    ``per_frame``: each clip row also holds its stitched per-frame arrays
+    (``evaluate_mode``), for the caller to reduce and drop.
     """
     from mjxmocap import evaluate as capeval
 
@@ -80,11 +83,11 @@ def capture_sweep(field: str, label: str, values, modes, seeds, max_frames: int 
             for v in values:
                 cfg = P.default_config().copy_and_resolve_references()
                 cfg.mode = mode
-                cfg[field] = float(v)
+                cfg[field] = conv(v)
                 t = time.time()
-                r = capeval.evaluate_mode(models, params, clips, cfg, batch, seed)
+                r = capeval.evaluate_mode(models, params, clips, cfg, batch, seed, per_frame=per_frame)
                 out["runs"][f"seed={seed}/{mode}/{label}={v}"] = {
-                    "seed": seed, "mode": mode, label: float(v), "overall": r["overall"], "clips": r["clips"],
+                    "seed": seed, "mode": mode, label: conv(v), "overall": r["overall"], "clips": r["clips"],
                     "wall_s": time.time() - t}  # fmt: skip
     return out
 

@@ -139,8 +139,13 @@ def _batch_inputs(clips, window: int, stride: int):
     return np.stack(kps).astype(np.float32), np.stack(cfs).astype(np.float32), cams
 
 
-def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=print, mesh=None) -> dict:
-    """One jitted capture call per batch of clips, split over ``mesh`` (all devices by default)."""
+def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=print, mesh=None,
+                  per_frame: bool = False) -> dict:  # fmt: skip
+    """One jitted capture call per batch of clips, split over ``mesh`` (all devices by default).
+
+    ``per_frame``: each clip's row also gets ``frames_out`` = {sim, kin (world joints
+    [T, J, 3]), gt, success [T]} (numpy; not JSON), for experiments that look inside a clip.
+    """
     mesh = parallel.batch_mesh() if mesh is None else mesh
     capture = parallel.shard_batched(P.make_capture(models, cfg), mesh, batched=(2, 3, 4))
     params = parallel.put_replicated(params, mesh)
@@ -182,6 +187,8 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
                               penetration_mm=float(1000 * np.maximum(-sole, 0).mean()),
                               floating_mm=float(1000 * np.maximum(sole[o["contacts"].any(-1)], 0).mean())
                               if o["contacts"].any() else float("nan"))  # fmt: skip
+            if per_frame:
+                row["frames_out"] = {"sim": np.asarray(sim_w), "kin": kin_w, "gt": np.asarray(c["gt"]), "success": ok}
             rows.append(row)
             frames += T
         log(f"  {cfg.mode}: clips {b0 + len(group)}/{len(clips)}, batch {dt:.1f} s")
@@ -220,6 +227,8 @@ def main(argv=None) -> int:
                     help="Gaussian sigma (frames) on each estimate before tracking (0 = off)")
     ap.add_argument("--reset-distance", type=float, default=P.default_config().fail_distance,
                     help="m, mean body distance at which a frame fails and the humanoid is re-initialised")
+    ap.add_argument("--no-blend-seams", action="store_true",
+                    help="no cross-fade of each window's estimate from the previous window's (config.blend_seams)")
     ap.add_argument("--max-frames", type=int, default=300, help="per clip (0 = whole clips)")
     ap.add_argument("--max-clips", type=int, default=0)
     ap.add_argument("--clips", default="", help="comma-separated held-out clip names (bank dataset; default all)")
@@ -275,7 +284,7 @@ def main(argv=None) -> int:
         cfg = P.default_config().copy_and_resolve_references()
         cfg.mode, cfg.num_steps, cfg.physics_steps = mode, a.steps, a.physics_steps
         cfg.hypotheses, cfg.smooth_sigma, cfg.fail_distance = a.hypotheses, a.smooth, a.reset_distance
-        cfg.physics = engine
+        cfg.physics, cfg.blend_seams = engine, not a.no_blend_seams
         results[mode] = evaluate_mode(models, params, clips, cfg, a.batch, a.seed, mesh=mesh)
     print(format_table(results))
     out = a.out or os.path.join(REPO, "experiments", "results", f"capture_eval_{a.dataset}.json")
@@ -286,7 +295,7 @@ def main(argv=None) -> int:
            "camera": "true camera (synthetic)" if a.dataset == "bank" else "dataset cameras",
            "helper_forces": "none", "physics": engine, "steps": a.steps, "physics_steps": a.physics_steps,
            "hypotheses": a.hypotheses, "smooth_sigma": a.smooth, "reset_distance_m": a.reset_distance,
-           "modes": results}  # fmt: skip
+           "blend_seams": not a.no_blend_seams, "modes": results}  # fmt: skip
     os.makedirs(os.path.dirname(out), exist_ok=True)
     with open(out, "w") as f:
         json.dump(doc, f, indent=2)

@@ -156,6 +156,7 @@ def run(args, log=print) -> dict:
         cfg.smooth_sigma = args.smooth
     if args.reset_distance is not None:
         cfg.fail_distance = args.reset_distance
+    cfg.blend_seams = not args.no_blend_seams
     W, S = models.window, int(cfg.stride)
     capture_fn = P.make_capture(models, cfg)
     joints_fn = P.make_kinematic_joints(models)
@@ -328,6 +329,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--reset-distance", type=float, default=None,
                     help="m, mean body distance to the estimate at which a frame fails and the humanoid is "
                          "re-initialised there (default: the capture config's fail_distance)")
+    ap.add_argument("--no-blend-seams", action="store_true",
+                    help="do not cross-fade each window's estimate from the previous window's over the frames "
+                         "they share (the reference then jumps where a window starts)")
     ap.add_argument("--physics", default="auto", choices=CAPTURE_PHYSICS,
                     help="simulator of the humanoid: auto (MuJoCo C on a CPU, MJX on a GPU), mjx, or mujoco_c "
                          "(CPU only); the same model and policy either way")

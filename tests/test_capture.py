@@ -154,6 +154,24 @@ def test_smooth_motion_keeps_constants_and_lines_and_damps_jitter():
         P.gaussian_kernel(0.0)
 
 
+def test_seam_blend_starts_on_the_previous_window_and_fades_to_its_own():
+    rng = np.random.default_rng(0)
+    W, V, D = 48, 16, dn.MOTION_DIM
+    x = jnp.asarray(rng.normal(size=(2, W, D)).astype(np.float32))
+    tail = jnp.asarray(rng.normal(size=(2, V, D)).astype(np.float32))
+    y = np.asarray(P.seam_blend(x, tail, jnp.asarray(True)))
+    np.testing.assert_array_equal(y[:, 0], np.asarray(tail)[:, 0])  # where the carried humanoid is
+    np.testing.assert_array_equal(y[:, V:], np.asarray(x)[:, V:])  # past the shared frames: its own
+    w = P.seam_weights(V)
+    assert w[0] == 1.0 and np.all(np.diff(w) < 0) and 0 < w[-1] < 0.02
+    want = w[1:, None] * np.asarray(tail)[:, 1:] + (1 - w[1:, None]) * np.asarray(x)[:, 1:V]
+    np.testing.assert_allclose(y[:, 1:V], want, atol=1e-6)
+    # the first window of a clip has no previous one: unchanged
+    np.testing.assert_array_equal(np.asarray(P.seam_blend(x, tail, jnp.asarray(False))), np.asarray(x))
+    # a motion that already continues the previous window's is left as it is
+    np.testing.assert_allclose(np.asarray(P.seam_blend(x, x[:, :V], jnp.asarray(True))), np.asarray(x), atol=1e-6)
+
+
 # -- the compiled capture on the shipped weights (one compile, CPU) --------------------
 @pytest.mark.slow
 def test_compiled_capture_runs_and_does_not_retrace(shipped, shipped_capture):
@@ -190,6 +208,13 @@ def test_compiled_capture_runs_and_does_not_retrace(shipped, shipped_capture):
     assert np.all(sole[con] < 0.01) and not np.any(con[sole > 0.03])
     # the simulation stays near the kinematic estimate on most frames of the clip
     assert float(np.mean(ok)) > 0.5
+    # seams: each window's estimate starts exactly where the previous one's was at that frame
+    # (config.blend_seams), so the reference the carried humanoid follows does not jump there
+    xk = np.asarray(out["x_kin"][0])
+    assert NW >= 2
+    for j in range(1, NW):
+        np.testing.assert_array_equal(xk[j, 0], xk[j - 1, S])
+        assert np.abs(xk[j, models.window - S :] - xk[j - 1, S]).max() > 1e-4  # ... and then its own
 
 
 def test_sim_foot_contacts_read_the_sole_floor_pairs():

@@ -34,7 +34,16 @@ that window j - 1's final tracking reached at window j's first frame
 (``stride`` frames into window j - 1), so the physical output is one
 continuous simulation; frames [j * stride, (j + 1) * stride) of the output
 come from window j, the rest of each window is context. The first window
-starts on its own reference. Choice: state carried (not blended).
+starts on its own reference. Choice: state carried, and the estimate
+blended (``config.blend_seams``, on by default): over the W - stride
+frames window j shares with window j - 1, its estimate is cross-faded
+from window j - 1's final estimate (weight 1 at window j's first frame,
+where the carried humanoid is) to its own (``seam_blend``). Without it the
+reference jumps at every seam, and the frame after a seam fails 3.4x as
+often as the others. Measured side by side over three seeds on the held-out
+clips (experiments/seam_blend.py, experiments/results/seam_blend.json, full
+mode): the estimate's speed error at the seam 115 -> 26 mm per frame (49.8
+elsewhere), frames failing right after it 23.8 % -> 6.8 % (6.9 % elsewhere).
 
 Hypotheses (``config.hypotheses`` = H, static, default 1): each window is
 captured H times at once (H VAE samples and reverse-diffusion chains, H
@@ -123,6 +132,11 @@ def default_config() -> ml_collections.ConfigDict:
     c.smooth_sigma = 1.5  # measured: experiments/results/smooth_reference.json
     # H hypotheses per window, best kept (see module doc); cost grows ~H times.
     c.hypotheses = 1
+    # Cross-fade each window's estimate, over the frames it shares with the previous
+    # window, from that window's final estimate to its own (``seam_blend``). Without it
+    # the reference jumps where a window starts, and the humanoid, carried over from the
+    # previous window, fails there more often than anywhere else.
+    c.blend_seams = True
     return c.lock()
 
 
@@ -253,6 +267,28 @@ def smooth_motion(x: jax.Array, sigma: float, axis: int = -2) -> jax.Array:
     return jnp.moveaxis(y, 0, axis)
 
 
+def seam_weights(overlap: int) -> np.ndarray:
+    """[overlap] weights of the previous window's estimate: a half cosine from 1 down towards 0."""
+    t = np.arange(overlap, dtype=np.float32)
+    return (0.5 * (1.0 + np.cos(np.pi * t / overlap))).astype(np.float32)
+
+
+def seam_blend(x: jax.Array, tail: jax.Array, on: jax.Array) -> jax.Array:
+    """x [B, W, D] with its first frames cross-faded from ``tail`` [B, V, D] (``seam_weights(V)``).
+
+    ``tail`` is the previous window's estimate of the same V frames (its last
+    V), in the same camera frame; ``on`` (bool scalar) is False for a clip's
+    first window, which is returned as it is. Frame 0 equals ``tail[:, 0]``,
+    where the carried humanoid is, so the reference does not jump at the seam;
+    from frame V on, x is unchanged. 6D rotations are blended linearly and
+    re-orthonormalised where they become matrices (Gram-Schmidt).
+    """
+    V = tail.shape[1]
+    w = jnp.asarray(seam_weights(V))[None, :, None] * on.astype(x.dtype)
+    head = w * tail + (1.0 - w) * x[:, :V]
+    return jnp.concatenate([head, x[:, V:]], axis=1)
+
+
 # ---------------------------------------------------------------------------
 # Sampler with physics at the last steps (scan form)
 # ---------------------------------------------------------------------------
@@ -379,18 +415,26 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
     if sigma_ref < 0:
         raise ValueError(f"smooth_sigma must be >= 0, got {sigma_ref}")
 
-    def window_step(params, key, kp2d, conf, camera, start):
-        """One window of every clip: [B, W, ...] -> outputs, next start state (H hypotheses each, best kept)."""
+    blend = bool(c.blend_seams)
+
+    def window_step(params, key, kp2d, conf, camera, start, tail, on):
+        """One window of every clip: [B, W, ...] -> outputs, next start state (H hypotheses each, best kept).
+
+        tail [B, W - S, D]: the previous window's final estimate of this window's first
+        W - S frames; on: False for the first window (no previous one).
+        """
         B0 = kp2d.shape[0]
         if H > 1:  # clip b's hypotheses are rows b*H .. b*H + H-1
             rep = lambda a: jnp.repeat(a, H, axis=0)  # noqa: E731
             kp2d, conf, camera, start = rep(kp2d), rep(conf), jax.tree.map(rep, camera), jax.tree.map(rep, start)
+            tail = rep(tail)
         B = kp2d.shape[0]
         feats = jax.vmap(feat.make_features)(kp2d, conf, camera)
         mu, sigma = encode(params["vae"], feats)
+        joined = (lambda x: seam_blend(x, tail, on)) if blend else (lambda x: x)
 
         def physics_fn(x):
-            root, r6 = jax.vmap(feat.motion_from_camera)(smooth_motion(x, sigma_ref), camera)
+            root, r6 = jax.vmap(feat.motion_from_camera)(smooth_motion(joined(x), sigma_ref), camera)
             rm = rot.rot6d_to_matrix(r6)
             ref = jax.vmap(lambda r, t: reflib.reference_from_motion(spec, r, t, fps, offsets, ground))(rm, root)
             tr, nxt = jax.vmap(track, in_axes=(None, 0, 0))(params["policy"], ref, start)
@@ -412,6 +456,7 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
                 train_steps=int(models.dn_cfg.model.steps), deterministic=bool(c.deterministic),
                 use_gradient=c.mode == "full",
             )  # fmt: skip
+        x_kin = joined(x_kin)  # the estimate the final tracking followed (before the filter)
         out = {"x_kin": x_kin, "x_sim": x_sim, "qpos": tr.qpos, "joints": tr.body_pos, "success": tr.success,
                "contacts": tr.contacts, "sole_height": tr.sole_height, "loss_2d": loss}  # fmt: skip
         if H == 1:
@@ -424,16 +469,17 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
         if kp2d.shape[2] != W:
             raise ValueError(f"windows must have the VAE's {W} frames, got {kp2d.shape[2]}")
         start = init_start(B)
+        tail = jnp.zeros((B, W - S, feat.MOTION_DIM), jnp.float32)
 
         def body(carry, inp):
-            start, key = carry
+            start, tail, on, key = carry
             key, k = jax.random.split(key)
             kp, cf = inp
-            out, nxt = window_step(params, k, kp, cf, camera, start)
-            return (nxt, key), out
+            out, nxt = window_step(params, k, kp, cf, camera, start, tail, on)
+            return (nxt, out["x_kin"][:, S:], jnp.ones((), bool), key), out
 
         xs = (jnp.swapaxes(kp2d, 0, 1), jnp.swapaxes(conf, 0, 1))
-        _, out = jax.lax.scan(body, (start, key), xs)
+        _, out = jax.lax.scan(body, (start, tail, jnp.zeros((), bool), key), xs)
         return jax.tree.map(lambda a: jnp.swapaxes(a, 0, 1), out)
 
     return capture
