@@ -22,6 +22,12 @@ in its window (frame 0 = the first frame a window contributes):
   the kinematic output, the estimate the humanoid followed;
 - ``sim_speed_error_by_position_mm``: the same for the simulated output.
 
+``--demo-seeds 0,1,2,3`` also captures the bundled demo clip (no ground
+truth; ``mjxmocap.infer`` with its calibration, as ``make demo``) with the
+blend off and on for each seed, detecting the 2D once, and records each
+run's ``summary.json`` figures (frames tracked, sliding, floating,
+penetration, jitter) under "demo".
+
 Writes the JSON and a plot beside it (.png).
 """
 
@@ -103,6 +109,37 @@ def summarise(runs: dict, modes) -> dict:
     return res
 
 
+DEMO_FIGS = ("foot_sliding_mm", "foot_sliding_tracked_mm", "floating_mm", "penetration_mean_mm", "jitter_m_s3")
+
+
+def demo_runs(seeds, out_dir: str) -> dict:
+    """``make demo``'s capture for every seed, blend off and on (the 2D detected once)."""
+    import json
+
+    from mjxmocap import infer
+
+    video = os.path.join(P.REPO, "assets", "video", "sports2d_demo.mp4")
+    calib = os.path.join(P.REPO, "assets", "video", "sports2d_demo_calib.toml")
+    runs = {}
+    for seed in seeds:
+        for v in (False, True):
+            argv = ["--video", video, "--calib", calib, "--out", out_dir, "--reuse-detections", "--no-render",
+                    "--no-overlay", "--quiet", "--seed", str(seed), *([] if v else ["--no-blend-seams"])]  # fmt: skip
+            if infer.main(argv) != 0:
+                raise RuntimeError(f"mjxmocap.infer {' '.join(argv)} failed")
+            with open(os.path.join(out_dir, "summary.json")) as f:
+                q = json.load(f)
+            runs[f"seed={seed}/blend={'on' if v else 'off'}"] = {
+                "seed": seed, "blend_seams": v, "success_share": q["success_rate"],
+                **{k: q["quality"][k] for k in DEMO_FIGS}}  # fmt: skip
+    mean = {}
+    for v in (False, True):
+        rs = [r for r in runs.values() if r["blend_seams"] == v]
+        mean[f"blend_seams={'on' if v else 'off'}"] = {k: float(np.mean([r[k] for r in rs]))
+                                                      for k in ("success_share", *DEMO_FIGS)}  # fmt: skip
+    return {"runs": runs, "mean_over_seeds": mean, "frames": q["frames"]}
+
+
 def plot(res: dict, path: str) -> None:
     import matplotlib
 
@@ -136,6 +173,8 @@ def main(argv=None) -> int:
     ap.add_argument("--modes", default="full,denoise", help="capture modes to evaluate")
     ap.add_argument("--seeds", default="0,1,2", help="seeds (observations and key), each with the blend off and on")
     ap.add_argument("--max-frames", type=int, default=300)
+    ap.add_argument("--demo-seeds", default="", help="also capture the demo clip with these seeds (e.g. 0,1,2,3)")
+    ap.add_argument("--demo-only", action="store_true", help="only the demo runs, added to an existing --out JSON")
     ap.add_argument("--out", default="experiments/results/seam_blend.json")
     a = ap.parse_args(argv)
     try:
@@ -146,14 +185,48 @@ def main(argv=None) -> int:
     if any(m not in P.MODES for m in modes) or not seeds or not modes:
         print(f"error: modes among {P.MODES}, and at least one seed", file=sys.stderr)
         return 2
+    try:
+        demo_seeds = H.parse_list(a.demo_seeds, int)
+    except ValueError as e:
+        print(f"error: --demo-seeds: {e}", file=sys.stderr)
+        return 2
+    if a.demo_only and not (demo_seeds and os.path.exists(a.out)):
+        print("error: --demo-only needs --demo-seeds and an existing --out JSON", file=sys.stderr)
+        return 2
     t0 = time.time()
-    res = run(seeds, modes, a.max_frames)
-    for name, r in res["runs"].items():
-        o = r["overall"]["sim"]
-        print(f"{name}: " + ", ".join(f"{f} {o[f]:.3g}" for f in FIGS))
-    for name, o in res["mean_over_seeds"].items():
-        print(f"mean {name}: " + ", ".join(f"{f} {v:.3g}" for f, v in o.items()))
-    H.write_result(res, a.out, "experiments.seam_blend", argv, t0, plot)
+    if a.demo_only:
+        import json
+
+        with open(a.out) as f:
+            res = json.load(f)
+    else:
+        res = run(seeds, modes, a.max_frames)
+        for name, r in res["runs"].items():
+            o = r["overall"]["sim"]
+            print(f"{name}: " + ", ".join(f"{f} {o[f]:.3g}" for f in FIGS))
+        for name, o in res["mean_over_seeds"].items():
+            print(f"mean {name}: " + ", ".join(f"{f} {v:.3g}" for f, v in o.items()))
+    if demo_seeds:
+        import tempfile
+
+        from mjxmocap import infer
+
+        with tempfile.TemporaryDirectory() as d:
+            video = os.path.join(P.REPO, "assets", "video", "sports2d_demo.mp4")
+            calib = os.path.join(P.REPO, "assets", "video", "sports2d_demo_calib.toml")
+            # detect once (the detections are reused by every run below)
+            infer.main(["--video", video, "--calib", calib, "--out", d, "--no-render", "--no-overlay", "--quiet"])
+            res["demo"] = demo_runs(demo_seeds, d)
+            args = sys.argv[1:] if argv is None else argv
+            res["demo"]["command"] = "python -m experiments.seam_blend " + " ".join(args)
+        for name, o in res["demo"]["mean_over_seeds"].items():
+            print(f"demo mean {name}: " + ", ".join(f"{f} {v:.4g}" for f, v in o.items()))
+    if a.demo_only:
+        with open(a.out, "w") as f:
+            json.dump(res, f, indent=1)
+        print("wrote", a.out)
+    else:
+        H.write_result(res, a.out, "experiments.seam_blend", argv, t0, plot)
     return 0
 
 
