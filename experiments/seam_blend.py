@@ -110,23 +110,27 @@ def summarise(runs: dict, modes) -> dict:
 
 
 DEMO_FIGS = ("foot_sliding_mm", "foot_sliding_tracked_mm", "floating_mm", "penetration_mean_mm", "jitter_m_s3")
+DEMO_VIDEO = os.path.join(P.REPO, "assets", "video", "sports2d_demo.mp4")
+DEMO_CALIB = os.path.join(P.REPO, "assets", "video", "sports2d_demo_calib.toml")
+
+
+def _infer(argv) -> None:
+    from mjxmocap import infer
+
+    if infer.main(argv) != 0:
+        raise RuntimeError(f"python -m mjxmocap.infer {' '.join(argv)} failed")
 
 
 def demo_runs(seeds, out_dir: str) -> dict:
-    """``make demo``'s capture for every seed, blend off and on (the 2D detected once)."""
+    """``make demo``'s capture (in ``out_dir``) for every seed, blend off and on (the 2D detected once)."""
     import json
 
-    from mjxmocap import infer
-
-    video = os.path.join(P.REPO, "assets", "video", "sports2d_demo.mp4")
-    calib = os.path.join(P.REPO, "assets", "video", "sports2d_demo_calib.toml")
+    base = ["--video", DEMO_VIDEO, "--calib", DEMO_CALIB, "--out", out_dir, "--no-render", "--no-overlay", "--quiet"]
+    _infer(base)  # detect once: every run below reuses the detections
     runs = {}
     for seed in seeds:
         for v in (False, True):
-            argv = ["--video", video, "--calib", calib, "--out", out_dir, "--reuse-detections", "--no-render",
-                    "--no-overlay", "--quiet", "--seed", str(seed), *([] if v else ["--no-blend-seams"])]  # fmt: skip
-            if infer.main(argv) != 0:
-                raise RuntimeError(f"mjxmocap.infer {' '.join(argv)} failed")
+            _infer([*base, "--reuse-detections", "--seed", str(seed), *([] if v else ["--no-blend-seams"])])
             with open(os.path.join(out_dir, "summary.json")) as f:
                 q = json.load(f)
             runs[f"seed={seed}/blend={'on' if v else 'off'}"] = {
@@ -209,13 +213,7 @@ def main(argv=None) -> int:
     if demo_seeds:
         import tempfile
 
-        from mjxmocap import infer
-
         with tempfile.TemporaryDirectory() as d:
-            video = os.path.join(P.REPO, "assets", "video", "sports2d_demo.mp4")
-            calib = os.path.join(P.REPO, "assets", "video", "sports2d_demo_calib.toml")
-            # detect once (the detections are reused by every run below)
-            infer.main(["--video", video, "--calib", calib, "--out", d, "--no-render", "--no-overlay", "--quiet"])
             res["demo"] = demo_runs(demo_seeds, d)
             args = sys.argv[1:] if argv is None else argv
             res["demo"]["command"] = "python -m experiments.seam_blend " + " ".join(args)
