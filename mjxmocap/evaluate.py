@@ -15,7 +15,8 @@ the 14 joints both skeletons share.
 
 All clips of a batch run through ONE jitted capture call (clips on the
 batch axis, windows in its scan); clips are padded to the batch's longest
-with undetected frames, which are left out of every metric. Per mode it
+by holding their last frame (``--end-padding``), and the padding is left out
+of every metric. Per mode it
 prints the paper's table (Table 1 / ablation columns):
 
 - ``sim``: the simulated output (what the capture returns): MPJPE,
@@ -122,25 +123,20 @@ def h36m_clips(args, max_frames: int) -> list[dict]:
     return out
 
 
-def _batch_inputs(clips, window: int, stride: int):
-    nws = [P.num_windows(len(c["kp2d"]), window, stride) for c in clips]
-    nw = max(nws)
-    total = (nw - 1) * stride + window
+def _batch_inputs(clips, window: int, stride: int, pad: str = "hold"):
+    """Every clip windowed to the batch's longest, its end padded as ``pipeline.window_batch(pad=...)``."""
+    nw = max(P.num_windows(len(c["kp2d"]), window, stride) for c in clips)
     kps, cfs = [], []
     for c in clips:
-        T = len(c["kp2d"])
-        pad = total - T
-        kp = np.concatenate([c["kp2d"], np.repeat(c["kp2d"][-1:], pad, 0)])
-        cf = np.concatenate([c["conf"], np.zeros((pad, *c["conf"].shape[1:]), np.float32)])
-        kw, cw = P.window_batch(kp, cf, window, stride)
-        kps.append(kw[:nw])
-        cfs.append(cw[:nw])
+        kw, cw = P.window_batch(np.asarray(c["kp2d"]), np.asarray(c["conf"]), window, stride, nw, pad)
+        kps.append(kw)
+        cfs.append(cw)
     cams = jax.tree.map(lambda *a: np.stack([np.asarray(x) for x in a]), *[c["camera"] for c in clips])
     return np.stack(kps).astype(np.float32), np.stack(cfs).astype(np.float32), cams
 
 
 def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=print, mesh=None,
-                  per_frame: bool = False) -> dict:  # fmt: skip
+                  per_frame: bool = False, end_padding: str = "hold") -> dict:  # fmt: skip
     """One jitted capture call per batch of clips, split over ``mesh`` (all devices by default).
 
     ``per_frame``: each clip's row also gets ``frames_out`` = {sim, kin (world joints
@@ -154,7 +150,7 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
     rows, t_compile, t_run, frames = [], None, 0.0, 0
     for b0 in range(0, len(clips), batch):
         group = clips[b0 : b0 + batch]
-        kp, cf, cams = _batch_inputs(group, W, S)
+        kp, cf, cams = _batch_inputs(group, W, S, end_padding)
         # the clip count is padded to a multiple of the devices (repeats of the last clip, dropped after)
         dev_in = parallel.put_batch(parallel.pad_batch((kp, cf, cams), parallel.padded_size(len(group), mesh)), mesh)
         t = time.time()
@@ -229,6 +225,8 @@ def main(argv=None) -> int:
                     help="m, mean body distance at which a frame fails and the humanoid is re-initialised")
     ap.add_argument("--no-blend-seams", action="store_true",
                     help="no cross-fade of each window's estimate from the previous window's (config.blend_seams)")
+    ap.add_argument("--end-padding", default="hold", choices=P.END_PADDING,
+                    help="frames past a clip's end: its last frame held, or undetected (pipeline.window_batch)")
     ap.add_argument("--max-frames", type=int, default=300, help="per clip (0 = whole clips)")
     ap.add_argument("--max-clips", type=int, default=0)
     ap.add_argument("--clips", default="", help="comma-separated held-out clip names (bank dataset; default all)")
@@ -285,7 +283,7 @@ def main(argv=None) -> int:
         cfg.mode, cfg.num_steps, cfg.physics_steps = mode, a.steps, a.physics_steps
         cfg.hypotheses, cfg.smooth_sigma, cfg.fail_distance = a.hypotheses, a.smooth, a.reset_distance
         cfg.physics, cfg.blend_seams = engine, not a.no_blend_seams
-        results[mode] = evaluate_mode(models, params, clips, cfg, a.batch, a.seed, mesh=mesh)
+        results[mode] = evaluate_mode(models, params, clips, cfg, a.batch, a.seed, mesh=mesh, end_padding=a.end_padding)
     print(format_table(results))
     out = a.out or os.path.join(REPO, "experiments", "results", f"capture_eval_{a.dataset}.json")
     doc = {"command": " ".join(["python -m mjxmocap.evaluate", *(argv if argv is not None else sys.argv[1:])]),
@@ -295,7 +293,7 @@ def main(argv=None) -> int:
            "camera": "true camera (synthetic)" if a.dataset == "bank" else "dataset cameras",
            "helper_forces": "none", "physics": engine, "steps": a.steps, "physics_steps": a.physics_steps,
            "hypotheses": a.hypotheses, "smooth_sigma": a.smooth, "reset_distance_m": a.reset_distance,
-           "blend_seams": not a.no_blend_seams, "modes": results}  # fmt: skip
+           "blend_seams": not a.no_blend_seams, "end_padding": a.end_padding, "modes": results}  # fmt: skip
     os.makedirs(os.path.dirname(out), exist_ok=True)
     with open(out, "w") as f:
         json.dump(doc, f, indent=2)

@@ -30,9 +30,18 @@ def test_windows_cover_the_clip_and_stitch_back(T):
     assert kw.shape == (P.num_windows(T, 48, 32), 48, 23, 2)
     np.testing.assert_array_equal(P.stitch(kw, T, 32), kp)
     assert np.all(P.stitch(cw, T, 32) == 1.0)
-    # padding past the clip's end is marked undetected
-    flat = np.concatenate([cw[j, :32] for j in range(len(cw) - 1)] + [cw[-1]])
-    assert np.all(flat[T:] == 0.0)
+    flat = lambda w: np.concatenate([w[j, :32] for j in range(len(w) - 1)] + [w[-1]])  # noqa: E731
+    # past the clip's end the last frame is held, confidence included (the default) ...
+    cf = cf * np.linspace(0.5, 1.0, T, dtype=np.float32)[:, None]
+    kw, cw = P.window_batch(kp, cf, 48, 32, num=P.num_windows(T, 48, 32) + 1)
+    assert np.all(flat(kw)[T:] == kp[-1]) and np.all(flat(cw)[T:] == cf[-1])
+    np.testing.assert_array_equal(flat(cw)[:T], cf)
+    # ... or marked undetected
+    kw, cw = P.window_batch(kp, cf, 48, 32, pad="undetected")
+    assert np.all(flat(kw)[T:] == kp[-1]) and np.all(flat(cw)[T:] == 0.0)
+    np.testing.assert_array_equal(flat(cw)[:T], cf)
+    with pytest.raises(ValueError, match="pad"):
+        P.window_batch(kp, cf, 48, 32, pad="zeros")
 
 
 def test_sole_heights_from_body_poses_match_mujoco_geoms():

@@ -550,18 +550,31 @@ def num_windows(num_frames: int, window: int, stride: int) -> int:
     return 1 + math.ceil((num_frames - window) / stride)
 
 
-def window_batch(kp2d: np.ndarray, conf: np.ndarray, window: int, stride: int,
-                 num: int | None = None) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-    """[T, L, 2], [T, L] -> [NW, W, L, 2], [NW, W, L]; frames past the end repeat the last one with conf 0.
+END_PADDING = ("hold", "undetected")
 
-    ``num``: number of windows (default: just enough; more pads with undetected frames).
+
+def window_batch(kp2d: np.ndarray, conf: np.ndarray, window: int, stride: int,
+                 num: int | None = None, pad: str = "hold") -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """[T, L, 2], [T, L] -> [NW, W, L, 2], [NW, W, L]; frames past the end repeat the last one.
+
+    ``num``: number of windows (default: just enough; more pads further).
+    ``pad``: what the frames past the clip's end are. "hold" (default): the
+    last frame, confidence included, as if the person stood still; their
+    output is dropped, but the clip's last frames are estimated with them as
+    context. "undetected": the last frame's keypoints with confidence 0. On
+    the held-out clips that trailing stretch of undetected frames pulled the
+    estimate of the clip's last 5 frames 0.38-0.46 m away from the truth,
+    against 0.13-0.14 m with "hold" (docs/MEASUREMENTS.md, "The clip's end").
     """
+    if pad not in END_PADDING:
+        raise ValueError(f"pad must be one of {END_PADDING}, got {pad!r}")
     T = kp2d.shape[0]
     nw = num_windows(T, window, stride) if num is None else int(num)
     total = (nw - 1) * stride + window
     idx = np.minimum(np.arange(total), T - 1)
     kp, cf = kp2d[idx], conf[idx].copy()
-    cf[T:] = 0.0
+    if pad == "undetected":
+        cf[T:] = 0.0
     wi = np.arange(nw)[:, None] * stride + np.arange(window)[None]
     return kp[wi], cf[wi]
 
