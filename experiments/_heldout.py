@@ -62,15 +62,24 @@ def parse_list(text: str, conv=str) -> list:
     return [conv(t) for t in text.split(",") if t]
 
 
+def modes_and_seeds(modes: str, seeds: str) -> tuple[list[str], list[int]]:
+    """``--modes`` / ``--seeds`` of an experiment, checked (ValueError with the message to print)."""
+    m, s = parse_list(modes), parse_list(seeds, int)
+    if not m or any(x not in P.MODES for x in m) or not s:
+        raise ValueError(f"modes among {P.MODES}, and at least one seed")
+    return m, s
+
+
 def capture_sweep(field: str, label: str, values, modes, seeds, max_frames: int = 300, batch: int = 16,
-                  conv=float, per_frame: bool = False) -> dict:  # fmt: skip
+                  conv=float, per_frame: bool = False, argument: bool = False) -> dict:  # fmt: skip
     """``mjxmocap.evaluate``'s bank table for every (seed, mode, value of ``config.<field>``).
 
     A seed draws the observations and the capture's key. Returns {"runs":
     {"seed=S/MODE/LABEL=V": {seed, mode, LABEL: V, overall, clips, wall_s}},
     "clips", "frames"}. ``conv`` turns a value into the field's type;
     ``per_frame``: each clip row also holds its stitched per-frame arrays
-    (``evaluate_mode``), for the caller to reduce and drop.
+    (``evaluate_mode``), for the caller to reduce and drop. ``argument``:
+    ``field`` is a keyword argument of ``evaluate_mode``, not a config field.
     """
     from mjxmocap import evaluate as capeval
 
@@ -83,9 +92,11 @@ def capture_sweep(field: str, label: str, values, modes, seeds, max_frames: int 
             for v in values:
                 cfg = P.default_config().copy_and_resolve_references()
                 cfg.mode = mode
-                cfg[field] = conv(v)
+                kw = {field: conv(v)} if argument else {}
+                if not argument:
+                    cfg[field] = conv(v)
                 t = time.time()
-                r = capeval.evaluate_mode(models, params, clips, cfg, batch, seed, per_frame=per_frame)
+                r = capeval.evaluate_mode(models, params, clips, cfg, batch, seed, per_frame=per_frame, **kw)
                 out["runs"][f"seed={seed}/{mode}/{label}={v}"] = {
                     "seed": seed, "mode": mode, label: conv(v), "overall": r["overall"], "clips": r["clips"],
                     "wall_s": time.time() - t}  # fmt: skip

@@ -50,23 +50,11 @@ def _ends(rows: list[dict]) -> dict:
 
 
 def run(seeds, modes, max_frames: int = 300, batch: int = 16) -> dict:
-    from mjxmocap import evaluate as capeval
-
-    models, params = P.load_models(**P.default_model_paths())
-    out = {"runs": {}}
-    for seed in seeds:
-        clips = capeval.bank_clips(models, max_frames, seed)
-        out.update(clips=[c["name"] for c in clips], frames=int(sum(len(c["kp2d"]) for c in clips)))
-        for mode in modes:
-            for pad in P.END_PADDING:
-                cfg = P.default_config().copy_and_resolve_references()
-                cfg.mode = mode
-                t = time.time()
-                r = capeval.evaluate_mode(models, params, clips, cfg, batch, seed, per_frame=True, end_padding=pad)
-                ends = _ends(r["clips"])
-                out["runs"][f"seed={seed}/{mode}/pad={pad}"] = {
-                    "seed": seed, "mode": mode, "end_padding": pad, "overall": r["overall"], "ends": ends,
-                    "clips": r["clips"], "wall_s": time.time() - t}  # fmt: skip
+    out = H.capture_sweep("end_padding", "pad", P.END_PADDING, modes, seeds, max_frames, batch, conv=str,
+                          per_frame=True, argument=True)  # fmt: skip
+    for r in out["runs"].values():
+        r["end_padding"] = r.pop("pad")
+        r["ends"] = _ends(r["clips"])
     out["mean_over_seeds"] = {}
     for mode in modes:
         for pad in P.END_PADDING:
@@ -86,12 +74,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="experiments/results/end_padding.json")
     a = ap.parse_args(argv)
     try:
-        modes, seeds = H.parse_list(a.modes), H.parse_list(a.seeds, int)
+        modes, seeds = H.modes_and_seeds(a.modes, a.seeds)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
-        return 2
-    if not modes or any(m not in P.MODES for m in modes) or not seeds:
-        print(f"error: modes among {P.MODES}, and at least one seed", file=sys.stderr)
         return 2
     t0 = time.time()
     res = run(seeds, modes, a.max_frames)

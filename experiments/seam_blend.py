@@ -182,12 +182,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="experiments/results/seam_blend.json")
     a = ap.parse_args(argv)
     try:
-        modes, seeds = H.parse_list(a.modes), H.parse_list(a.seeds, int)
+        modes, seeds = H.modes_and_seeds(a.modes, a.seeds)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
-        return 2
-    if any(m not in P.MODES for m in modes) or not seeds or not modes:
-        print(f"error: modes among {P.MODES}, and at least one seed", file=sys.stderr)
         return 2
     try:
         demo_seeds = H.parse_list(a.demo_seeds, int)
