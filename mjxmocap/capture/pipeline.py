@@ -562,9 +562,9 @@ def window_batch(kp2d: np.ndarray, conf: np.ndarray, window: int, stride: int,
     last frame, confidence included, as if the person stood still; their
     output is dropped, but the clip's last frames are estimated with them as
     context. "undetected": the last frame's keypoints with confidence 0. On
-    the held-out clips that trailing stretch of undetected frames pulled the
-    estimate of the clip's last 5 frames 0.38-0.46 m away from the truth,
-    against 0.13-0.14 m with "hold" (docs/MEASUREMENTS.md, "The clip's end").
+    the held-out clips that trailing stretch of undetected frames put the
+    estimate of a clip's last 5 frames 0.46 m from the truth on average,
+    against 0.15 m with "hold" (experiments/results/end_padding.json; 3 seeds).
     """
     if pad not in END_PADDING:
         raise ValueError(f"pad must be one of {END_PADDING}, got {pad!r}")
