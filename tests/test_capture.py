@@ -278,6 +278,81 @@ def test_keep_hypotheses_takes_every_leaf_from_the_kept_row():
     np.testing.assert_array_equal(np.asarray(best1), np.zeros(2 * H))
 
 
+def _toy_search(particles, noise, length=20, save=10, segment=4):
+    """particle_search on a 1-D toy: x moves by 0.1 x action, the goal by 0.05 per frame.
+
+    A state is [x, the previous x, frame], so each record names the state it came from."""
+    from flax import struct
+
+    from mjxmocap.capture import track as tracklib
+
+    @struct.dataclass
+    class S:
+        obs: jax.Array
+        pipeline_state: jax.Array
+
+    def advance(s, a):
+        x, _, f = s.pipeline_state
+        ps = jnp.stack([x + 0.1 * a[0], x, f + 1])
+        dist = jnp.abs(ps[0] - 0.05 * ps[2])
+        return S(ps, ps), dist < 0.25, dist, jnp.asarray(True)
+
+    policy = lambda obs, key: (jnp.zeros(1), {})  # noqa: E731  (stands still: only the noise moves x)
+    s0 = S(jnp.zeros(3), jnp.zeros(3))
+    recs, saved = tracklib.particle_search(policy, advance, lambda ps, ok, st: ps, s0, s0.pipeline_state, length, save,
+                                           jax.random.PRNGKey(3), particles=particles, segment=segment,
+                                           action_noise=noise)  # fmt: skip
+    return np.asarray(recs), np.asarray(saved)
+
+
+def test_particle_search_keeps_one_consistent_lineage_that_tracks_better():
+    plain, plain_saved = _toy_search(1, 0.0)
+    np.testing.assert_array_equal(plain[:, 0], 0.0)  # the policy alone never moves
+    np.testing.assert_array_equal(_toy_search(8, 0.0)[0], plain)  # no noise: every particle is the policy
+    recs, saved = _toy_search(16, 1.0)
+    np.testing.assert_array_equal(recs[:, 2], np.arange(1, 20))  # one record per frame, in order
+    # each frame's record continues the previous frame's state: one lineage, no jumps between particles
+    np.testing.assert_array_equal(recs[1:, 1], recs[:-1, 0])
+    assert recs[0, 1] == 0.0
+    np.testing.assert_array_equal(saved, recs[10 - 1])  # the state kept for the next window: frame `save`'s
+    err, err_plain = np.abs(recs[:, 0] - 0.05 * recs[:, 2]), np.abs(plain[:, 0] - 0.05 * plain[:, 2])
+    assert err.mean() < 0.3 * err_plain.mean(), (err.mean(), err_plain.mean())
+    assert np.abs(np.diff(recs[:, 0])).max() > 0  # the noise moved it
+
+
+@pytest.mark.slow
+def test_capture_tracker_search_on_the_humanoid(shipped):
+    """The tracker's particle search with the shipped policy on MuJoCo C: without noise it is the
+    plain tracker, frame for frame; with noise it changes the motion, and the state handed to the
+    next window is the kept lineage's at frame S (the lineage itself: the toy test above)."""
+    from mjxmocap.body import rotations as rot
+    from mjxmocap.capture import track as tracklib
+    from mjxmocap.physics import reference as reflib
+
+    models, params = shipped
+    spec, W, S = models.spec, models.window, 32
+    clip = next(m for m, info in MotionBank.load().clips("heldout", mirror=False) if info["name"] == "cmubvh_131_03")
+    off, _ = feat.default_offsets(np.asarray(spec.shape))
+    ref = reflib.reference_from_motion(spec, rot.rot6d_to_matrix(jnp.asarray(clip.rot6d[:W])), clip.root_trans[:W],
+                                       30.0, off, bool(models.policy_cfg.data.ground_feet))  # fmt: skip
+    refs = jax.tree.map(lambda a: jnp.stack([a, a]), ref)
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    out = {}
+    for name, p, noise in (("plain", 1, 0.0), ("still", 3, 0.0), ("search", 4, 0.3)):
+        init_start, track = tracklib.make_tracker(models.policy_cfg, spec, models.obs_size, models.action_size,
+                                                  fail_distance=0.2, save_frame=S, physics="mujoco_c", particles=p,
+                                                  segment=4, action_noise=noise)  # fmt: skip
+        tr, nxt = jax.jit(jax.vmap(track, in_axes=(None, 0, 0, 0)))(params["policy"], refs, init_start(2), keys)
+        out[name] = jax.tree.map(np.asarray, (tr, nxt))
+    (a, an), (b, bn), (c, cn) = out["plain"], out["still"], out["search"]
+    # the same motion, up to float rounding of the batched policy (measured: 1.3e-6 rad)
+    np.testing.assert_allclose(b.qpos, a.qpos, atol=1e-4)
+    np.testing.assert_allclose(bn[0].qpos, an[0].qpos, atol=1e-4)
+    assert np.all(np.isfinite(c.qpos)) and c.success.mean() > 0.7
+    assert not np.allclose(c.qpos, a.qpos, atol=1e-3)  # the noise changed the motion
+    np.testing.assert_allclose(cn[0].qpos, c.qpos[:, S], atol=1e-6)
+
+
 # -- the CLI end to end on a few seconds of the bundled clip ----------------------------
 @pytest.mark.slow
 def test_infer_cli_on_the_demo_clip(tmp_path, monkeypatch):
