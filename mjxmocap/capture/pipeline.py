@@ -137,13 +137,6 @@ def default_config() -> ml_collections.ConfigDict:
     # the reference jumps where a window starts, and the humanoid, carried over from the
     # previous window, fails there more often than anywhere else.
     c.blend_seams = True
-    # Sampling search around the policy in every tracking (capture.track.make_tracker):
-    # ``particles`` humanoids per window, the policy's action plus Gaussian noise of sd
-    # ``particle_noise`` (action units) on all but one; every ``particle_segment`` frames
-    # the one that stayed nearest the estimate is copied into the others. 1 = off.
-    c.particles = 1
-    c.particle_segment = 4
-    c.particle_noise = 0.1
     return c.lock()
 
 
@@ -405,9 +398,7 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
     init_start, track = tracklib.make_tracker(models.policy_cfg, spec, models.obs_size, models.action_size,
                                               fail_distance=c.fail_distance, reset_on_fail=c.reset_on_fail,
                                               contact_height=c.contact_height, contacts=c.contacts,
-                                              save_frame=S, physics=resolve_physics(c.physics),
-                                              particles=int(c.particles), segment=int(c.particle_segment),
-                                              action_noise=float(c.particle_noise))  # fmt: skip
+                                              save_frame=S, physics=resolve_physics(c.physics))  # fmt: skip
     fps = float(models.policy_cfg.env.control_hz)
     # the estimate's frames with soles under the floor are lifted if the policy was trained so
     ground = bool(models.policy_cfg.data.ground_feet)
@@ -442,13 +433,11 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
         mu, sigma = encode(params["vae"], feats)
         joined = (lambda x: seam_blend(x, tail, on)) if blend else (lambda x: x)
 
-        tkeys = jax.random.split(jax.random.fold_in(key, 1), B)  # the tracking search's action noise
-
         def physics_fn(x):
             root, r6 = jax.vmap(feat.motion_from_camera)(smooth_motion(joined(x), sigma_ref), camera)
             rm = rot.rot6d_to_matrix(r6)
             ref = jax.vmap(lambda r, t: reflib.reference_from_motion(spec, r, t, fps, offsets, ground))(rm, root)
-            tr, nxt = jax.vmap(track, in_axes=(None, 0, 0, 0))(params["policy"], ref, start, tkeys)
+            tr, nxt = jax.vmap(track, in_axes=(None, 0, 0))(params["policy"], ref, start)
             lms = kin.landmarks_from_joints(tr.body_pos, tr.body_rot, lm_off)  # world [B, W, L, 3]
             lms_c = jnp.einsum("bij,btlj->btli", camera.R, lms) + camera.t[:, None, None, :]
             grad = jax.vmap(jax.grad(loss2d), in_axes=(0, 0, 0, 0, None))(lms_c, kp2d, conf, camera, c.min_depth)

@@ -54,9 +54,6 @@ from mjxmocap.physics.env import sole_lowest  # noqa: F401 (re-exported)
 
 # m: a sole box closer to the floor than this is touching it (contact distance, < 0 inside)
 CONTACT_DIST = 1e-3
-# m: what a failed (or non-finite) frame adds to a particle's cost in the search, far
-# above any tracked frame's body distance (<= fail_distance)
-FAIL_COST = 10.0
 
 
 def sim_foot_contacts(spec, d) -> jax.Array:
@@ -90,24 +87,14 @@ class Tracked:
 
 def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_distance: float,
                  reset_on_fail: bool = True, contact_height: float = 0.03, contacts: str = "sim",
-                 save_frame: int = -1, physics: str = "mjx", particles: int = 1, segment: int = 4,
-                 action_noise: float = 0.1):  # fmt: skip
+                 save_frame: int = -1, physics: str = "mjx"):  # fmt: skip
     """``(init_start, track)`` for one window (see module doc).
 
     - ``init_start(batch) -> start``: "no carried state" for ``batch`` humanoids;
-    - ``track(policy_params, ref, start, key=None) -> (Tracked, next_start)``:
-      ``start`` is (mjx.Data, use [] bool); ``next_start`` holds the
-      simulated state at window frame ``save_frame`` (-1 = the last), ready
-      for the next window of the clip; ``key`` seeds the particles' action
-      noise (``particles`` > 1 only).
-
-    ``particles`` > 1: a sampling search around the policy (SAMCON-style;
-    see ``search`` in the module doc): that many humanoids follow the
-    reference side by side, particle 0 with the policy's action, the others
-    with Gaussian noise of sd ``action_noise`` (action units, [-1, 1]) added;
-    every ``segment`` frames the particle with the least body distance over
-    the segment (a failed frame counts as ``FAIL_COST`` m) is copied into all
-    of them. Cost grows ``particles`` times. 1 is the plain policy.
+    - ``track(policy_params, ref, start) -> (Tracked, next_start)``: ``start``
+      is (mjx.Data, use [] bool); ``next_start`` holds the simulated state
+      at window frame ``save_frame`` (-1 = the last), ready for the next
+      window of the clip.
 
     ``policy_cfg``: the policy's training config (its env config is used,
     with reference noise and reset noise off). ``physics``: "mjx", or
@@ -121,11 +108,6 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
     reference's FK, which equals MuJoCo's (tested in test_humanoid); a
     carried start is a whole simulated state.
     """
-    P, K = int(particles), int(segment)
-    if P < 1 or K < 1:
-        raise ValueError(f"particles and segment must be >= 1, got {P} and {K}")
-    if not action_noise >= 0:
-        raise ValueError(f"action_noise must be >= 0, got {action_noise}")
     if contacts not in ("sim", "height"):
         raise ValueError(f"contacts must be 'sim' or 'height', got {contacts!r}")
     ecfg = policy_cfg.env.copy_and_resolve_references()
@@ -172,7 +154,7 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
         return Tracked(qpos=d.qpos, qvel=d.qvel, body_pos=d.xpos[body_ids], body_rot=d.xmat[body_ids], success=ok,
                        contacts=contacts_, sole_height=sole)  # fmt: skip
 
-    def track(policy_params, ref: reflib.Reference, start, key=None):
+    def track(policy_params, ref: reflib.Reference, start):
         env = copy.copy(base_env)
         env.ref = ref  # the env reads its reference by index: a traced one works
         policy = trainlib.make_policy_fn(policy_cfg, policy_params, obs_size, action_size, deterministic=True)
@@ -184,8 +166,9 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
                 "noise_params": noise_lib.clean_params(), "rng": k0}  # fmt: skip
         s0 = brax_base.State(d0, env._observe(d0, info), zero, zero, {k: zero for k in envlib.METRIC_KEYS}, info)
 
-        def advance(s, a):
-            """One control step; the frame's (state, ok, body distance, stepped), reset on failure."""
+        def body(carry, _):
+            s, saved = carry
+            a, _ = policy(s.obs, k0)
             s1 = env.step(s, a)
             f = s1.info["frame"]
             d = s1.pipeline_state
@@ -199,69 +182,12 @@ def make_tracker(policy_cfg, spec, obs_size: int, action_size: int, *, fail_dist
                 s1 = jax.tree.map(lambda a_, b_: jnp.where(ok, a_, b_), s1, fresh)
             else:
                 stepped = jnp.asarray(True)
-            return s1, ok, jnp.where(finite, dist, FAIL_COST), stepped
+            saved = jax.tree.map(lambda a_, b_: jnp.where(f == save, a_, b_), s1.pipeline_state, saved)
+            return (s1, saved), measure(s1.pipeline_state, ok, stepped)
 
+        (_, saved), rest = jax.lax.scan(body, (s0, d0), None, length=W - 1)
         first = measure(d0, jnp.asarray(True), use)  # a carried state's contacts are its last step's
-        if P == 1:
-
-            def body(carry, _):
-                s, saved = carry
-                a, _ = policy(s.obs, k0)
-                s1, ok, _, stepped = advance(s, a)
-                f = s1.info["frame"]
-                saved = jax.tree.map(lambda a_, b_: jnp.where(f == save, a_, b_), s1.pipeline_state, saved)
-                return (s1, saved), measure(s1.pipeline_state, ok, stepped)
-
-            (_, saved), rest = jax.lax.scan(body, (s0, d0), None, length=W - 1)
-        else:
-            rest, saved = particle_search(policy, advance, measure, s0, d0, W, save, k0 if key is None else key,
-                                          particles=P, segment=K, action_noise=action_noise)  # fmt: skip
         tracked = jax.tree.map(lambda a, b: jnp.concatenate([a[None], b]), first, rest)
         return tracked, (saved, jnp.ones((), bool))
 
     return init_start, track
-
-
-def particle_search(policy, advance, measure, s0, d0, length: int, save: int, key, *, particles: int, segment: int,
-                    action_noise: float):  # fmt: skip
-    """The sampling search of ``make_tracker``: the records of the kept lineage and its state at ``save``.
-
-    ``policy(obs, key) -> (action, _)``; ``advance(state, action) -> (state, ok, dist, stepped)``
-    (one control step, reset on failure); ``measure(pipeline_state, ok, stepped)`` the
-    frame's record. ``particles`` copies of ``s0`` step side by side for ``length - 1``
-    frames, all but particle 0 with Gaussian action noise; at every ``segment``-th frame
-    (and at ``save`` and the last frame) the one with the least cost since the last such
-    frame (body distance per frame, ``FAIL_COST`` for a failed one) is copied into all.
-    Returns (records [length - 1, ...] along the kept particles, pipeline state at ``save``,
-    ``d0`` if ``save`` is 0).
-    """
-    P, K = int(particles), int(segment)
-    many = lambda t: jax.tree.map(lambda a: jnp.broadcast_to(a, (P, *a.shape)), t)  # noqa: E731
-    pick = lambda t, i: jax.tree.map(lambda a: a[i], t)  # noqa: E731
-    scale = jnp.full((P, 1), action_noise, jnp.float32).at[0].set(0.0)  # particle 0: the policy itself
-    k0 = jax.random.PRNGKey(0)
-
-    def body(carry, k):
-        s, saved, cost = carry
-        a, _ = jax.vmap(policy, in_axes=(0, None))(s.obs, k0)
-        a = a + scale * jax.random.normal(jax.random.fold_in(key, k), a.shape)
-        s1, ok, dist, stepped = jax.vmap(advance)(s, a)
-        rec = jax.vmap(measure)(s1.pipeline_state, ok, stepped)
-        cost = cost + jnp.where(ok, dist, FAIL_COST)
-        f = k + 1  # the frame s1 is at
-        end = (f % K == 0) | (f == save) | (f == length - 1)
-        best = jnp.argmin(cost)
-        s1 = jax.tree.map(lambda a_, b_: jnp.where(end, a_, b_), many(pick(s1, best)), s1)
-        cost = jnp.where(end, 0.0, cost)
-        saved = jax.tree.map(lambda a_, b_: jnp.where(f == save, a_, b_), pick(s1, 0).pipeline_state, saved)
-        return (s1, saved, cost), (rec, jnp.where(end, best, -1))
-
-    init = (many(s0), d0, jnp.zeros((P,), jnp.float32))
-    (_, saved, _), (recs, choice) = jax.lax.scan(body, init, jnp.arange(length - 1))
-
-    def back(nxt, c):  # each frame's particle: the one its segment kept
-        c = jnp.where(c < 0, nxt, c)
-        return c, c
-
-    _, lineage = jax.lax.scan(back, choice[-1], choice, reverse=True)
-    return jax.tree.map(lambda a: jax.vmap(lambda r, i: r[i])(a, lineage), recs), saved
