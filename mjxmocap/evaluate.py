@@ -1,7 +1,7 @@
 """Batch evaluation of the compiled capture: motion-bank held-out clips or Human3.6M S9/S11.
 
     python -m mjxmocap.evaluate [--dataset bank] [--modes full,no_grad,denoise,vae]
-        [--steps 5] [--physics-steps 2] [--max-frames 300] [--batch 16] [--out JSON]
+        [--steps 5] [--physics-steps 2] [--max-frames 300] [--batch 16] [--world true|estimated] [--out JSON]
     python -m mjxmocap.evaluate --dataset h36m --h36m-3d data_3d_h36m.npz \
         --h36m-2d data_2d_h36m_cpn_ft_h36m_dbb.npz --h36m-cameras camera-parameters.json
 
@@ -9,7 +9,10 @@
 motion bank (not mirrored), observed by a random static camera (fixed seed)
 through the synthetic detector model (``vision.synthetic``); the capture
 gets the true camera (intrinsics and extrinsics), so this measures lifting +
-physics, not the floor estimate. ``h36m``: the files of a user who has
+physics, not the floor estimate; ``--world estimated`` gives it only the
+intrinsics and the floor it estimates from the clip, as ``mjxmocap.infer``
+does without a calibration (``with_estimated_world``; metrics in the true
+world). ``h36m``: the files of a user who has
 Human3.6M (``datasets.h36m``: layouts, cameras, joint mapping); metrics on
 the 14 joints both skeletons share.
 
@@ -109,6 +112,36 @@ def bank_clips(models, max_frames: int, seed: int = 0, max_clips: int = 0, selec
     return out
 
 
+def with_estimated_world(models, params, clips, **floor_kw) -> list[dict]:
+    """The clips with the world a user without a calibration gets, as ``mjxmocap.infer`` makes it.
+
+    Each clip keeps its camera's intrinsics; its extrinsics come from the floor that
+    ``capture.world.estimate_floor`` (keywords ``floor_kw``) fits to the VAE mean's feet, with
+    the world origin under the first frame's pelvis. ``to_true`` (R [3, 3], b [3]) maps a point
+    of that world to the true one (p_true = R p + b), so the metrics stay in the truth's frame;
+    ``floor`` records the fit against the truth (tilt, camera height)."""
+    from mjxmocap.camera import camera_center
+    from mjxmocap.capture import world
+
+    joints_fn = jax.jit(P.make_kinematic_joints(models))
+    W, S = models.window, int(P.default_config().stride)
+    out = []
+    for c in clips:
+        cam = c["camera"]
+        T = len(c["kp2d"])
+        kw, cw = P.window_batch(np.asarray(c["kp2d"]), np.asarray(c["conf"]), W, S, P.padded_windows(T, W, S))
+        J, L = (P.stitch(np.asarray(a), T, S) for a in joints_fn(params["vae"], kw, cw, cam))
+        fit = world.estimate_floor(J, L, 30.0, valid=np.asarray(c["conf"]).max(-1) > 0.3, **floor_kw)
+        est, info = world.world_camera(cam, fit["normal"], fit["offset"], origin_cam=J[0, 0])
+        Rt, tt = np.asarray(cam.R, np.float64), np.asarray(cam.t, np.float64)
+        Re, te = np.asarray(est.R, np.float64), np.asarray(est.t, np.float64)
+        tilt = float(np.degrees(np.arccos(np.clip(np.asarray(fit["normal"]) @ Rt[:, 2], -1.0, 1.0))))
+        floor = {"tilt_deg": tilt, "camera_height_m": info["height_m"], "stance_frames": fit["stance_frames"],
+                 "true_camera_height_m": float(camera_center(cam)[2])}  # fmt: skip
+        out.append({**c, "camera": est, "to_true": (Rt.T @ Re, Rt.T @ (te - tt)), "floor": floor})
+    return out
+
+
 def h36m_clips(args, max_frames: int) -> list[dict]:
     from mjxmocap.datasets import h36m
 
@@ -168,9 +201,12 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
             kin_cam, _ = feat.camera_joints(jnp.asarray(o["x_kin"]), off)
             kin_w = np.asarray(camera_to_world(cam, kin_cam))
             sim_w = o["joints"]
+            if c.get("to_true") is not None:  # the capture ran in an estimated world: back to the truth's
+                Rw, bw = c["to_true"]
+                sim_w, kin_w = (np.asarray(p, np.float64) @ Rw.T + bw for p in (sim_w, kin_w))
             if c["eval"] is not None:
                 sim_w, kin_w = np.asarray(c["eval"](jnp.asarray(sim_w))), np.asarray(c["eval"](jnp.asarray(kin_w)))
-            row = {"clip": c["name"], "frames": T}
+            row = {"clip": c["name"], "frames": T, **({"floor": c["floor"]} if "floor" in c else {})}
             for tag, pred in (("sim", sim_w), ("kin", kin_w)):
                 mm = M.motion_metrics(jnp.asarray(pred), jnp.asarray(c["gt"]), fps=30.0)
                 row[tag] = {k: float(v) for k, v in mm.items()}
@@ -227,6 +263,9 @@ def main(argv=None) -> int:
                     help="no cross-fade of each window's estimate from the previous window's (config.blend_seams)")
     ap.add_argument("--end-padding", default="hold", choices=P.END_PADDING,
                     help="frames past a clip's end: its last frame held, or undetected (pipeline.window_batch)")
+    ap.add_argument("--world", default="true", choices=("true", "estimated"),
+                    help="bank: the capture gets the true camera, or the floor and camera height it estimates "
+                         "from the clip, as mjxmocap.infer without --calib-extrinsics (metrics in the true world)")
     ap.add_argument("--max-frames", type=int, default=300, help="per clip (0 = whole clips)")
     ap.add_argument("--max-clips", type=int, default=0)
     ap.add_argument("--clips", default="", help="comma-separated held-out clip names (bank dataset; default all)")
@@ -270,6 +309,10 @@ def main(argv=None) -> int:
             clips = h36m_clips(a, a.max_frames)
         else:
             clips = bank_clips(models, a.max_frames, a.seed, a.max_clips, selected)
+            if a.world == "estimated":
+                clips = with_estimated_world(models, params, clips)
+        if a.world == "estimated" and a.dataset != "bank":
+            raise ValueError("--world estimated is for --dataset bank (Human3.6M has its cameras)")
         if not clips:
             raise ValueError("no clips to evaluate")
     except (ValueError, OSError) as e:
@@ -290,7 +333,9 @@ def main(argv=None) -> int:
            "device": str(jax.devices()[0].device_kind), "devices": int(mesh.devices.size),
            "host": platform.node(), "cpus": os.cpu_count(),
            "weights": {k: os.path.relpath(v, REPO) for k, v in models.paths.items()},
-           "camera": "true camera (synthetic)" if a.dataset == "bank" else "dataset cameras",
+           "camera": ("true camera (synthetic)" if a.world == "true" else "true intrinsics, floor and extrinsics "
+                      "estimated from the clip (capture.world.estimate_floor)") if a.dataset == "bank"
+                     else "dataset cameras",  # fmt: skip
            "helper_forces": "none", "physics": engine, "steps": a.steps, "physics_steps": a.physics_steps,
            "hypotheses": a.hypotheses, "smooth_sigma": a.smooth, "reset_distance_m": a.reset_distance,
            "blend_seams": not a.no_blend_seams, "end_padding": a.end_padding, "modes": results}  # fmt: skip

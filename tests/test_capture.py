@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from mjxmocap.body import skeleton as sk
 from mjxmocap.camera import camera_center, sample_camera
 from mjxmocap.capture import pipeline as P
 from mjxmocap.capture import world
@@ -63,7 +64,14 @@ def test_sole_heights_from_body_poses_match_mujoco_geoms():
 
 
 # -- floor and camera from the feet ----------------------------------------------------
+BEFORE_2026_12_18 = dict(smooth_sigma=0.0, roll_weight=0.0, upright_deg=180.0, robust_iters=0, per_foot=False)
+
+
 def test_floor_estimate_recovers_camera_height_and_pitch():
+    """Exact motion of a walk seen by a random camera. The estimator before its filter, level-camera prior and
+    robust fit (``BEFORE_2026_12_18``) is nearly exact here (0.16 degrees, 3 cm); the default pays for its
+    robustness on real estimates (next test; experiments/results/floor_estimate.json) with up to 2.2 degrees
+    and 9 cm on exact motion: the sampled cameras roll by up to 3 degrees, and the level prior leans against it."""
     bank = MotionBank.load()
     m = next(mo for mo, info in bank.clips("heldout", mirror=False) if info["name"] == "cmubvh_131_03")
     off, lm = feat.default_offsets()
@@ -71,16 +79,59 @@ def test_floor_estimate_recovers_camera_height_and_pitch():
         cam = sample_camera(jax.random.PRNGKey(seed), m.root_trans[0])
         x = feat.motion_to_camera(m.root_trans[:150], m.rot6d[:150], cam)
         J, L = (np.asarray(a) for a in feat.camera_joints(x, off, lm))
-        f = world.estimate_floor(J, L)
-        wc, info = world.world_camera(cam, f["normal"], f["offset"], origin_cam=J[0, 0])
-        n_true = np.asarray(cam.R)[:, 2]
-        assert np.degrees(np.arccos(np.clip(f["normal"] @ n_true, -1, 1))) < 1.0
-        assert abs(info["height_m"] - float(camera_center(cam)[2])) < 0.08
-        # the recovered world puts the ground-truth feet on the floor
-        from mjxmocap.camera import camera_to_world
+        for kw, max_tilt, max_height in ((BEFORE_2026_12_18, 1.0, 0.05), ({}, 3.0, 0.12)):
+            f = world.estimate_floor(J, L, **kw)
+            wc, info = world.world_camera(cam, f["normal"], f["offset"], origin_cam=J[0, 0])
+            n_true = np.asarray(cam.R)[:, 2]
+            assert np.degrees(np.arccos(np.clip(f["normal"] @ n_true, -1, 1))) < max_tilt
+            assert abs(info["height_m"] - float(camera_center(cam)[2])) < max_height
+            # the recovered world puts the ground-truth feet on the floor (the person's feet: a few cm)
+            from mjxmocap.camera import camera_to_world
 
-        feet_w = np.asarray(camera_to_world(wc, jnp.asarray(L[:, world.SOLE_LANDMARKS])))
-        assert abs(np.median(feet_w[..., 2].min(-1)) - world.sole_rest_height()) < 0.08
+            feet_w = np.asarray(camera_to_world(wc, jnp.asarray(L[:, world.SOLE_LANDMARKS])))
+            assert abs(np.median(feet_w[..., 2].min(-1)) - world.sole_rest_height()) < 0.03
+
+
+def _noisy_estimate(seed: int, frames: int = 150):
+    """A held-out walk seen by a random camera, its joints / landmarks jittered as a monocular estimate is:
+    each frame moved along the camera ray by N(0, 15 cm) and every point by N(0, 1 cm)."""
+    bank = MotionBank.load()
+    m = next(mo for mo, info in bank.clips("heldout", mirror=False) if info["name"] == "humanoid3d_long_walk3")
+    off, lm = feat.default_offsets()
+    cam = sample_camera(jax.random.PRNGKey(seed), m.root_trans[0])
+    x = feat.motion_to_camera(m.root_trans[:frames], m.rot6d[:frames], cam)
+    J, L = (np.asarray(a, np.float64) for a in feat.camera_joints(x, off, lm))
+    rng = np.random.default_rng(seed)
+    depth = rng.normal(0.0, 0.15, (frames, 1, 1))
+    ray = lambda P: P / np.linalg.norm(P, axis=-1, keepdims=True)  # noqa: E731
+    J, L = (P + depth * ray(P) + rng.normal(0.0, 0.01, P.shape) for P in (J, L))
+    return J, L, np.asarray(cam.R)[:, 2]
+
+
+def test_floor_estimate_holds_up_under_estimate_jitter():
+    """The filter, both feet, the level-camera prior and the robust fit against the estimator before them
+    (``before`` in experiments/floor_estimate.py), on a jittered walk. Measured tilt errors, seeds 0-4:
+    now 2.4, 2.2, 0.6, 1.0, 1.5 degrees; before 2.4, 2.9, 24.1, 2.9, 1.4."""
+    before = BEFORE_2026_12_18
+    tilt = lambda f, n: np.degrees(np.arccos(np.clip(f["normal"] @ n, -1, 1)))  # noqa: E731
+    now, old = [], []
+    for seed in range(5):
+        J, L, n_true = _noisy_estimate(seed)
+        now.append(tilt(world.estimate_floor(J, L), n_true))
+        old.append(tilt(world.estimate_floor(J, L, **before), n_true))
+    assert max(now) < 3.0, now
+    assert np.mean(now) < 0.5 * np.mean(old), (now, old)
+
+
+def test_floor_estimate_of_a_lying_person_takes_the_image_up():
+    """Nobody upright (pelvis -> neck along the image's x): the up prior is the image's up, not the body's."""
+    J, L, n_true = _noisy_estimate(0, 60)
+    lying = J.copy()
+    lying[:, sk.JOINT_ID["neck"]] = J[:, 0] + np.array([0.5, 0.0, 0.0])
+    f = world.estimate_floor(lying, L)
+    assert f["up_prior_from"] == "image"
+    np.testing.assert_allclose(f["up_prior"], [0.0, -1.0, 0.0])
+    assert world.estimate_floor(J, L)["up_prior_from"] == "body"
 
 
 def test_floor_estimate_rejects_too_few_frames():
@@ -420,6 +471,29 @@ def test_evaluate_cli_errors(capsys):
 
 
 @pytest.mark.slow
+def test_estimated_world_maps_back_to_the_true_one(shipped):
+    """``evaluate.with_estimated_world``: the capture's world comes from the clip's own floor estimate, and
+    ``to_true`` carries a point of it to the true world, where the true camera sees it where the estimated
+    camera sees the original; the fit is recorded against the truth."""
+    from mjxmocap import evaluate
+    from mjxmocap.camera import project
+
+    models, params = shipped
+    clips = evaluate.bank_clips(models, 60, 0, selected=evaluate.select_bank_clips(["humanoid3d_long_walk3"]))
+    (est,) = evaluate.with_estimated_world(models, params, clips)
+    true_cam, cam = clips[0]["camera"], est["camera"]
+    assert float(cam.fx) == float(true_cam.fx) and not np.allclose(np.asarray(cam.R), np.asarray(true_cam.R))
+    R, b = est["to_true"]
+    np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-6)
+    p = np.random.default_rng(0).normal(0.0, 1.0, (50, 3)) + np.array([0.0, 0.0, 1.0])
+    uv_est = np.asarray(project(cam, jnp.asarray(p, jnp.float32))[0])
+    uv_true = np.asarray(project(true_cam, jnp.asarray(p @ R.T + b, jnp.float32))[0])
+    np.testing.assert_allclose(uv_est, uv_true, atol=0.05)  # px
+    f = est["floor"]
+    assert 0.0 <= f["tilt_deg"] < 10.0 and f["stance_frames"] > 3
+    assert abs(f["camera_height_m"] - f["true_camera_height_m"]) < 1.0
+
+
 def test_evaluate_on_two_bank_clips(tmp_path, shipped_capture):
     from mjxmocap import evaluate
 
