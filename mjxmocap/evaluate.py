@@ -294,6 +294,8 @@ def main(argv=None) -> int:
         if not a.reset_distance > 0:
             raise ValueError(f"--reset-distance must be > 0 (metres), got {a.reset_distance}")
         engine = P.resolve_physics(a.physics)
+        if a.world == "estimated" and a.dataset != "bank":
+            raise ValueError("--world estimated is for --dataset bank (Human3.6M has its cameras)")
         for m in modes:
             if m not in P.MODES:
                 raise ValueError(f"--modes: {m!r} is not one of {P.MODES}")
@@ -311,8 +313,6 @@ def main(argv=None) -> int:
             clips = bank_clips(models, a.max_frames, a.seed, a.max_clips, selected)
             if a.world == "estimated":
                 clips = with_estimated_world(models, params, clips)
-        if a.world == "estimated" and a.dataset != "bank":
-            raise ValueError("--world estimated is for --dataset bank (Human3.6M has its cameras)")
         if not clips:
             raise ValueError("no clips to evaluate")
     except (ValueError, OSError) as e:

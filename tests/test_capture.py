@@ -468,6 +468,8 @@ def test_evaluate_cli_errors(capsys):
     assert "--smooth" in capsys.readouterr().err
     assert evaluate.main(["--reset-distance", "-0.1"]) == 2
     assert "--reset-distance must be > 0" in capsys.readouterr().err
+    assert evaluate.main(["--dataset", "h36m", "--world", "estimated"]) == 2
+    assert "--world estimated is for --dataset bank" in capsys.readouterr().err
 
 
 @pytest.mark.slow
