@@ -116,9 +116,10 @@ def with_estimated_world(models, params, clips, **floor_kw) -> list[dict]:
     """The clips with the world a user without a calibration gets, as ``mjxmocap.infer`` makes it.
 
     Each clip keeps its camera's intrinsics; its extrinsics come from the floor that
-    ``capture.world.estimate_floor`` (keywords ``floor_kw``) fits to the VAE mean's feet, with
-    the world origin under the first frame's pelvis. ``to_true`` (R [3, 3], b [3]) maps a point
-    of that world to the true one (p_true = R p + b), so the metrics stay in the truth's frame;
+    ``capture.world.fitted_camera`` (``estimate_floor`` keywords ``floor_kw``) fits to the VAE
+    mean's feet, with the world origin under the first frame's pelvis, as ``infer`` does.
+    ``to_true`` (R [3, 3], b [3]) maps a point of that world to the true one (p_true = R p + b),
+    so the metrics stay in the truth's frame;
     ``floor`` records the fit against the truth (tilt, camera height)."""
     from mjxmocap.camera import camera_center
     from mjxmocap.capture import world
@@ -131,8 +132,7 @@ def with_estimated_world(models, params, clips, **floor_kw) -> list[dict]:
         T = len(c["kp2d"])
         kw, cw = P.window_batch(np.asarray(c["kp2d"]), np.asarray(c["conf"]), W, S, P.padded_windows(T, W, S))
         J, L = (P.stitch(np.asarray(a), T, S) for a in joints_fn(params["vae"], kw, cw, cam))
-        fit = world.estimate_floor(J, L, 30.0, valid=np.asarray(c["conf"]).max(-1) > 0.3, **floor_kw)
-        est, info = world.world_camera(cam, fit["normal"], fit["offset"], origin_cam=J[0, 0])
+        est, info, fit = world.fitted_camera(cam, J, L, 30.0, valid=np.asarray(c["conf"]).max(-1) > 0.3, **floor_kw)
         Rt, tt = np.asarray(cam.R, np.float64), np.asarray(cam.t, np.float64)
         Re, te = np.asarray(est.R, np.float64), np.asarray(est.t, np.float64)
         tilt = float(np.degrees(np.arccos(np.clip(np.asarray(fit["normal"]) @ Rt[:, 2], -1.0, 1.0))))

@@ -233,11 +233,8 @@ def run(args, log=print) -> dict:
         else:
             fi = floor_inputs(kpw, cfw)
             J, L = (P.stitch(np.asarray(a), T, S) for a in compiled("joints", joints_fn, fi, nw)(*fi))
-            fl = world.estimate_floor(J, L, vio.MODEL_FPS, valid=np.asarray(det30.detected) | (conf.max(-1) > 0.3))
-            cam, cam_info = world.world_camera(cam0, fl["normal"], fl["offset"], origin_cam=J[0, 0])
-            # up_prior: "body" (pelvis -> neck of the upright frames) or "image" (nobody upright)
-            cam_info.update(source="estimated from the feet", stance_frames=fl["stance_frames"],
-                            up_prior=fl["up_prior_from"])
+            valid = np.asarray(det30.detected) | (conf.max(-1) > 0.3)
+            cam, cam_info, _ = world.fitted_camera(cam0, J, L, vio.MODEL_FPS, valid=valid)
         log("  " + ", ".join(f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}" for k, v in cam_info.items()))
 
     inputs = capture_inputs(kpw, cfw, cam)

@@ -161,3 +161,19 @@ def world_camera(camera: Camera, normal, offset: float, origin_cam=None) -> tupl
     pitch = float(np.degrees(np.arcsin(np.clip(-(f @ n), -1.0, 1.0))))
     roll = float(np.degrees(np.arctan2(n[0], -n[1])))
     return cam, {"height_m": float(offset), "pitch_deg": pitch, "roll_deg": roll}
+
+
+def fitted_camera(camera: Camera, joints_cam: np.ndarray, landmarks_cam: np.ndarray, fps: float = 30.0, valid=None,
+                  **floor_kw) -> tuple[Camera, dict, dict]:  # fmt: skip
+    """``camera`` (intrinsics kept) with the extrinsics of the floor fitted to the estimate's feet.
+
+    :func:`estimate_floor` (keywords ``floor_kw``) then :func:`world_camera` with the world
+    origin under the first frame's pelvis: what ``mjxmocap.infer`` does without calibration
+    extrinsics and ``mjxmocap.evaluate --world estimated`` measures. Returns (camera, info:
+    height / pitch / roll, the source, stance frames and where the up prior came from ("body":
+    pelvis -> neck of the upright frames, "image": nobody upright), the fit itself).
+    """
+    fit = estimate_floor(joints_cam, landmarks_cam, fps, valid=valid, **floor_kw)
+    cam, info = world_camera(camera, fit["normal"], fit["offset"], origin_cam=np.asarray(joints_cam)[0, 0])
+    info.update(source="estimated from the feet", stance_frames=fit["stance_frames"], up_prior=fit["up_prior_from"])
+    return cam, info, fit
