@@ -163,11 +163,14 @@ def run(args, log=print) -> dict:
     use_extrinsics = bool(args.calib and args.calib_extrinsics)
 
     def capture_inputs(kpw, cfw, cam):
-        camb = jax.tree.map(lambda a: jnp.asarray(a)[None], cam)
-        return (params, jax.random.PRNGKey(args.seed), jnp.asarray(kpw)[None], jnp.asarray(cfw)[None], camb)
+        """kpw [B, NW, W, L, 2], cfw [B, NW, W, L]: one clip per segment, one camera for all."""
+        camb = jax.tree.map(lambda a: jnp.broadcast_to(jnp.asarray(a), (kpw.shape[0], *jnp.shape(a))), cam)
+        return (params, jax.random.PRNGKey(args.seed), jnp.asarray(kpw), jnp.asarray(cfw), camb)
 
     def floor_inputs(kpw, cfw):
-        return (params["vae"], jnp.asarray(kpw), jnp.asarray(cfw), cam0)
+        """Every segment's windows in one run of the VAE mean: [B * NW, W, ...]."""
+        flat = lambda a: jnp.asarray(a).reshape(-1, *a.shape[2:])  # noqa: E731
+        return (params["vae"], flat(kpw), flat(cfw), cam0)
 
     # XLA compiles on one core and MediaPipe detects on one: the programs for
     # the clip length the video promises compile beside the detection. A
@@ -182,16 +185,16 @@ def run(args, log=print) -> dict:
     t30 = len(vio.resample_indices(n_video, info.fps, vio.MODEL_FPS)[0]) if n_video >= 1 else 0
     if t30 >= MIN_FRAMES:
         nw_early = P.padded_windows(t30, W, S)
-        kpw0 = np.zeros((nw_early, W, feat.NUM_LANDMARKS, 2), np.float32)
-        cfw0 = np.zeros((nw_early, W, feat.NUM_LANDMARKS), np.float32)
+        kpw0 = np.zeros((1, nw_early, W, feat.NUM_LANDMARKS, 2), np.float32)
+        cfw0 = np.zeros((1, nw_early, W, feat.NUM_LANDMARKS), np.float32)
         early["capture"] = P.compile_async(capture_fn, *P.abstract(capture_inputs(kpw0, cfw0, cam0)))
         if not use_extrinsics:
             early["joints"] = P.compile_async(joints_fn, *P.abstract(floor_inputs(kpw0, cfw0)))
         log(f"  compiling the capture for {nw_early} windows beside the detection")
 
-    def compiled(name, fn, inputs, nw):
-        """The early program if it was built for ``nw`` windows, else a compile now."""
-        if name in early and nw == nw_early:
+    def compiled(name, fn, inputs, nw, segments):
+        """The early program if it was built for ``nw`` windows of one segment, else a compile now."""
+        if name in early and nw == nw_early and segments == 1:
             exe = early[name].result()
             if name == "capture":
                 timings["compile capture (beside detection)"] = round(early[name].wall_s, 3)
@@ -219,33 +222,47 @@ def run(args, log=print) -> dict:
         raise vdet.NoPersonError(f"only {det30.num_frames} frames with the person (at 30 fps); need {MIN_FRAMES}")
     log(f"  camera: {cam_desc}")
     kp2d, conf = np.asarray(det30.kp2d, np.float32), np.asarray(det30.conf, np.float32)
-    nw = P.padded_windows(len(kp2d), W, S)
-    if nw_early is not None and nw <= nw_early <= nw + EARLY_SLACK_WINDOWS:
+    T = kp2d.shape[0]
+    # stretches where the person is not seen for longer than fill_missing bridges split the clip:
+    # each segment is captured on its own (a clip of the batch), the frames between hold a pose
+    segs = P.observed_segments(vdet.observed(det30, max_gap_s=vdet.default_config().max_gap_s), MIN_FRAMES)
+    if not segs:
+        raise vdet.NoPersonError(f"no stretch of {MIN_FRAMES} frames (at 30 fps) with the person detected")
+    if segs != [(0, T)]:
+        unseen = T - sum(b - a for a, b in segs)
+        log(f"  {len(segs)} segment(s) with the person detected, {unseen} frames ({unseen / vio.MODEL_FPS:.1f} s) "
+            "without: each segment is captured on its own; the frames between hold the last pose "
+            "(motion.npz 'observed' is False there)")
+    nw = P.padded_windows(max(b - a for a, b in segs), W, S)
+    if len(segs) == 1 and nw_early is not None and nw <= nw_early <= nw + EARLY_SLACK_WINDOWS:
         nw = nw_early
     elif nw_early is not None:
-        log(f"  {nw} windows, not {nw_early}: compiling again")
-    kpw, cfw = P.window_batch(kp2d, conf, W, S, nw)
-    T = kp2d.shape[0]
+        log(f"  {len(segs)} x {nw} windows, not 1 x {nw_early}: compiling again")
+    kpw, cfw = P.segment_batch(kp2d, conf, segs, W, S, nw)
 
     with stage("floor and camera", timings, log):
         if use_extrinsics:
             cam, cam_info = cam0, {"source": "calibration extrinsics"}
         else:
             fi = floor_inputs(kpw, cfw)
-            J, L = (P.stitch(np.asarray(a), T, S) for a in compiled("joints", joints_fn, fi, nw)(*fi))
-            valid = np.asarray(det30.detected) | (conf.max(-1) > 0.3)
+            JL = compiled("joints", joints_fn, fi, nw, len(segs))(*fi)
+            JL, seen = P.unsegment({k: np.asarray(a).reshape(len(segs), nw, *a.shape[1:])
+                                    for k, a in zip("JL", JL, strict=True)}, segs, T, S)  # fmt: skip
+            J, L = JL["J"], JL["L"]
+            valid = seen & (np.asarray(det30.detected) | (conf.max(-1) > 0.3))
             cam, cam_info, _ = world.fitted_camera(cam0, J, L, vio.MODEL_FPS, valid=valid)
         log("  " + ", ".join(f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}" for k, v in cam_info.items()))
 
     inputs = capture_inputs(kpw, cfw, cam)
     with stage("compile capture", timings, log):
-        exe = compiled("capture", capture_fn, inputs, nw)
+        exe = compiled("capture", capture_fn, inputs, nw, len(segs))
     with stage("capture (physics-guided diffusion)", timings, log):
         out = jax.block_until_ready(exe(*inputs))
-        log(f"  {P.num_windows(T, W, S)} windows (padded to {kpw.shape[0]}) of {W} frames, mode {cfg.mode}, "
+        n_win = sum(P.num_windows(b - a, W, S) for a, b in segs)
+        log(f"  {n_win} windows (padded to {kpw.shape[0]} x {kpw.shape[1]}) of {W} frames, mode {cfg.mode}, "
             f"T = {cfg.num_steps}, s = {cfg.physics_steps}, hypotheses {cfg.hypotheses}, "
             f"physics {P.resolve_physics(cfg.physics)}")
-    o = {k: P.stitch(np.asarray(v[0]), T, S) for k, v in out.items() if k not in P.PER_WINDOW}
+    o, seen30 = P.unsegment({k: np.asarray(v) for k, v in out.items()}, segs, T, S)
 
     with stage("resample to video fps", timings, log):
         spec = models.spec
@@ -264,37 +281,44 @@ def run(args, log=print) -> dict:
         rotmats, qpos = (np.asarray(a) for a in to_qpos(jnp.asarray(lerp(r6_30)), jnp.asarray(root)))
         joints = lerp(o["joints"])
         success, contacts = near(o["success"]).astype(bool), near(o["contacts"]).astype(bool)
+        seen = near(seen30)
         frames = np.rint(np.asarray(det.frame_time) * info.fps).astype(int)
 
     fps = float(info.fps)
     shape = np.asarray(spec.shape)
     with stage("write motion", timings, log):
         export.write_motion_npz(os.path.join(args.out, "motion.npz"), rotmats, root, joints, shape, fps,
-                                success=success, contacts=contacts)  # fmt: skip
+                                success=success, contacts=contacts, observed=seen)  # fmt: skip
         export.write_bvh(os.path.join(args.out, "motion.bvh"), rotmats, root, shape, fps)
         export.write_qpos(os.path.join(args.out, "qpos.npy"), qpos)
-        export.plot_summary(os.path.join(args.out, "plots.png"), joints, fps, contacts, success, shape=shape)
+        export.plot_summary(os.path.join(args.out, "plots.png"), joints, fps, contacts, success, shape=shape,
+                            observed=seen)  # fmt: skip
     if not args.no_overlay:
         with stage("overlay video", timings, log):
             export.write_overlay(args.video, os.path.join(args.out, "overlay.mp4"), joints, cam,
                                  np.asarray(det.kp2d), np.asarray(det.conf), success=success,
-                                 frame_indices=frames, progress=not args.quiet)  # fmt: skip
+                                 frame_indices=frames, progress=not args.quiet, observed=seen)  # fmt: skip
     render_backend = None
     if not args.no_render:
         with stage("render side view", timings, log):
             render_backend = export.render_side_view(os.path.join(args.out, "render.mp4"), qpos, fps, spec=spec,
                                                      progress=not args.quiet)  # fmt: skip
 
-    quality = export.motion_quality(joints, fps, contacts, shape=shape, success=success)
+    quality = export.motion_quality(joints, fps, contacts, shape=shape, success=success, observed=seen)
+    # the segments in video frames: [first, last] of each run of seen rows
+    segments = [{"first_frame": int(frames[a]), "last_frame": int(frames[b - 1]), "frames": int(b - a)}
+                for a, b in P.observed_segments(seen)]  # fmt: skip
     summary = {
         "video": os.path.abspath(args.video), "frames": int(len(frames)), "fps": fps,
         "first_frame": int(frames[0]), "last_frame": int(frames[-1]),
         "detected_share": float(np.mean(det.detected)), "whole_body_in_image_share": whole_body,
-        "success_rate": float(np.mean(success)),
+        "success_rate": float(np.mean(success[seen])),
+        "observed_share": float(np.mean(seen)), "segments": segments,
         "quality": quality, "camera": {"intrinsics": cam_desc, **cam_info},
-        "capture": {**cfg.to_dict(), "physics_engine": P.resolve_physics(cfg.physics), "windows": int(kpw.shape[0]),
+        "capture": {**cfg.to_dict(), "physics_engine": P.resolve_physics(cfg.physics), "windows": int(kpw.shape[1]),
+                    "clips": len(segs),  # one per segment, each of "windows" windows
                     "window": W,
-                    "kept_hypothesis": np.asarray(out["hypothesis"][0]).tolist()},
+                    "kept_hypothesis": np.asarray(out["hypothesis"]).reshape(-1).tolist()},
         "weights": {k: os.path.relpath(v) for k, v in models.paths.items()},
         "render_backend": render_backend, "timings_s": timings,
         "machine": {"host": platform.node(), "device": str(jax.devices()[0]), "cpus": os.cpu_count()},

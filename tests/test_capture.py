@@ -1,5 +1,6 @@
 """Capture pipeline: windows, floor estimate, scan-form guided sampler, the compiled capture, the CLI."""
 
+import dataclasses
 import json
 import os
 
@@ -43,6 +44,41 @@ def test_windows_cover_the_clip_and_stitch_back(T):
     np.testing.assert_array_equal(flat(cw)[:T], cf)
     with pytest.raises(ValueError, match="pad"):
         P.window_batch(kp, cf, 48, 32, pad="zeros")
+
+
+def test_observed_segments_are_the_long_enough_runs():
+    seen = np.array([0, 1, 1, 1, 0, 0, 1, 1, 1, 1, 1, 0, 1], bool)
+    assert P.observed_segments(seen) == [(1, 4), (6, 11), (12, 13)]
+    assert P.observed_segments(seen, min_frames=3) == [(1, 4), (6, 11)]
+    assert P.observed_segments(np.ones(5, bool)) == [(0, 5)] and P.observed_segments(np.zeros(5, bool)) == []
+
+
+def test_segment_batch_keeps_each_segment_apart_and_unsegment_puts_it_back():
+    """Every window of a segment's clip holds only that segment's frames (its end padded by holding
+    its last frame), so nothing of the frames between segments reaches the capture; the outputs
+    come back on their frames, and the frames between hold the previous segment's last one."""
+    T, W, S = 200, 48, 32
+    kp = np.broadcast_to(np.arange(T, dtype=np.float32)[:, None, None], (T, 23, 2)).copy()
+    cf = np.ones((T, 23), np.float32)
+    kp[20:60] = np.nan  # the frames between segments: anything
+    segs = [(3, 20), (60, 150), (170, 200)]
+    kw, cw = P.segment_batch(kp, cf, segs, W, S)
+    assert kw.shape == (3, P.num_windows(90, W, S), W, 23, 2) and cw.shape == kw.shape[:-1]
+    for i, (a, b) in enumerate(segs):
+        v = kw[i, ..., 0, 0]
+        assert np.all((v >= a) & (v < b)), (a, b)
+        np.testing.assert_array_equal(P.stitch(kw[i], b - a, S)[:, 0, 0], np.arange(a, b))
+    with pytest.raises(ValueError, match="cannot hold"):
+        P.segment_batch(kp, cf, segs, W, S, num=1)
+    # the capture's outputs are the frames' own indices: they land back on their frames
+    out = {"joints": kw[..., :1, :1], "success": np.ones(kw.shape[:3], bool), "loss_2d": np.zeros(kw.shape[:2])}
+    got, seen = P.unsegment(out, segs, T, S)
+    assert "loss_2d" not in got and got["joints"].shape == (T, 1, 1)
+    want = np.concatenate([np.full(3, 3), np.arange(3, 20), np.full(40, 19), np.arange(60, 150), np.full(20, 149),
+                           np.arange(170, 200)])  # fmt: skip
+    np.testing.assert_array_equal(got["joints"][:, 0, 0], want)
+    np.testing.assert_array_equal(seen, np.isin(np.arange(T), np.r_[3:20, 60:150, 170:200]))
+    np.testing.assert_array_equal(got["success"], seen)
 
 
 def test_sole_heights_from_body_poses_match_mujoco_geoms():
@@ -132,6 +168,26 @@ def test_floor_estimate_of_a_lying_person_takes_the_image_up():
     assert f["up_prior_from"] == "image"
     np.testing.assert_allclose(f["up_prior"], [0.0, -1.0, 0.0])
     assert world.estimate_floor(J, L)["up_prior_from"] == "body"
+
+
+def test_floor_estimate_ignores_what_the_invalid_frames_hold():
+    """Frames marked invalid (a person not detected: the estimate there may be anything, e.g. 22 m off)
+    reach neither the filter nor the contact speeds: the fit is the same whatever they hold, and the
+    same as a fit of the valid frames' runs alone would be up to how the runs are joined."""
+    J, L, n_true = _noisy_estimate(1, 200)
+    valid = np.ones(200, bool)
+    valid[80:120] = False
+    fits = []
+    for junk in (0.0, 25.0, -1e3):
+        Jj, Lj = J.copy(), L.copy()
+        Jj[80:120] += junk
+        Lj[80:120] += junk
+        fits.append(world.estimate_floor(Jj, Lj, valid=valid))
+    for f in fits[1:]:
+        np.testing.assert_allclose(f["normal"], fits[0]["normal"], atol=1e-12)
+        assert f["offset"] == pytest.approx(fits[0]["offset"], abs=1e-12)
+    tilt = np.degrees(np.arccos(np.clip(fits[0]["normal"] @ n_true, -1, 1)))
+    assert tilt < 3.0 and fits[0]["stance_frames"] > 20
 
 
 def test_floor_estimate_rejects_too_few_frames():
@@ -371,6 +427,24 @@ def test_infer_cli_on_the_demo_clip(tmp_path, monkeypatch):
         assert ("compile capture (beside detection)" in again["timings_s"]) == early
         assert again["capture"]["windows"] == windows
         np.testing.assert_array_equal(np.load(out / "qpos.npy"), q)
+
+    # The person lost for 17 frames (0.57 s, longer than fill_missing bridges) in the middle: the two
+    # segments are captured apart (2 clips of one batch) and the frames between hold the last pose.
+    det = vdet.load_detections(out / "detections.npz")
+    gone = np.zeros(det.num_frames, bool)
+    gone[18:35] = True
+    lost = dataclasses.replace(det, detected=det.detected & ~gone,
+                               landmarks33=np.where(gone[:, None, None], np.nan, det.landmarks33))  # fmt: skip
+    vdet.save_detections(out / "detections.npz", vdet.fill_missing(lost))
+    assert infer.main(rerun[:-1]) == 0  # with the overlay
+    gap = json.loads((out / "summary.json").read_text())
+    assert [(g["first_frame"], g["frames"]) for g in gap["segments"]] == [(50, 18), (85, 15)]
+    assert gap["capture"]["clips"] == 2 and gap["observed_share"] == pytest.approx(33 / 50)
+    mg = read_motion_npz(out / "motion.npz")
+    np.testing.assert_array_equal(mg["observed"], ~gone)
+    assert not mg["success"][gone].any() and np.all(np.isfinite(mg["joints"]))
+    np.testing.assert_array_equal(mg["joints"][18:35], np.broadcast_to(mg["joints"][17], (17, 24, 3)))
+    assert 0.6 < mg["joints"][:, 0, 2].min() and mg["joints"][:, 0, 2].max() < 1.3  # the pelvis stays near its height
 
 
 def test_infer_cli_errors(tmp_path, capsys):

@@ -104,6 +104,30 @@ def test_motion_quality_hand_made():
     assert q["frames"] == 5 and q["duration_s"] == pytest.approx(5 / FPS)
 
 
+def test_motion_quality_counts_only_the_observed_frames():
+    """Frames between a capture's segments hold a pose: whatever they hold (here the body 22 m up, as an
+    unseen stretch once gave) changes no figure, and no pair or jitter stretch reaches across them."""
+    rot, root = rest_motion(12, step=(0.005, 0.0, 0.0))
+    seen = np.ones(12, bool)
+    seen[4:7] = False
+    left = np.stack([np.ones(12, bool), np.zeros(12, bool)], -1)
+    qs = []
+    for junk in (0.0, 22.0, -3.0):
+        r = root.copy()
+        r[4:7, 2] += junk
+        r[7:, 0] += 0.5  # the next segment starts 0.5 m further on
+        qs.append(motion_quality(fk(rot, r)[0], FPS, left, success=~np.eye(12, dtype=bool)[9], observed=seen))
+    for q in qs[1:]:
+        assert q == pytest.approx(qs[0], abs=1e-6)
+    q = qs[0]
+    assert q["foot_sliding_left_mm"] == pytest.approx(5.0, abs=0.01)  # pairs inside the two segments only
+    assert q["airborne_share"] == 0.0 and q["penetration_max_mm"] < 1.0
+    assert q["observed_share"] == pytest.approx(0.75) and q["success_share"] == pytest.approx(8 / 9)
+    assert q["contact_share_left"] == 1.0 and q["jitter_m_s3"] == pytest.approx(0.0, abs=1e-3)
+    with pytest.raises(ValueError, match="observed"):
+        motion_quality(fk(rot, root)[0], FPS, left, observed=np.zeros(12, bool))
+
+
 def test_motion_quality_rejects_bad_input():
     rot, root = rest_motion(3)
     with pytest.raises(ValueError, match=r"contacts must be \[3, 2\]"):
@@ -142,6 +166,11 @@ def test_motion_npz_round_trip(tmp_path, walk):
     np.testing.assert_allclose(m["joints"], walk["joints"])
     np.testing.assert_array_equal(m["success"], success)
     np.testing.assert_array_equal(m["contacts"], contacts)
+    assert m["observed"].dtype == bool and m["observed"].all()  # default: every frame
+    seen = np.arange(t) != 2
+    m2 = read_motion_npz(write_motion_npz(tmp_path / "m2.npz", walk["rot"], walk["root"], walk["joints"],
+                                          sk.DEFAULT_SHAPE, FPS, success=success, contacts=contacts, observed=seen))
+    np.testing.assert_array_equal(m2["observed"], seen)
     assert m["poses"].shape == (t, 72) and m["trans"].shape == (t, 3)
     assert m["fps"] == m["mocap_framerate"] == FPS
     assert (m["up_axis"], m["units"]) == ("z", "m")
@@ -322,6 +351,12 @@ def test_overlay_draws_the_projection(tmp_path):
     dot = frames[:, 160, 220]
     assert dot[0, 1] > 150 and dot[0, 2] > 150 and dot[0, 0] < 100
     assert abs(dot[1, 1] - dot[1, 2]) < 15  # frame 1: no detection there, grey
+    # a row where the person was not detected: no body drawn (frame 2 was green above)
+    write_overlay(tmp_path / "in.mp4", out, joints, cam, kp, conf, success=[True, False, True],
+                  frame_indices=np.array([1, 3, 5]), progress=False, observed=[True, True, False])  # fmt: skip
+    again = _frames(out).astype(int)
+    p2 = again[:, v - 1 : v + 2, u - 1 : u + 2].reshape(3, -1, 3)
+    assert (p2[0, :, 1] - p2[0, :, 2]).max() > 80 and np.abs(p2[2, :, 1] - p2[2, :, 2]).max() < 15
 
 
 def test_video_writer_probe_prints_nothing_and_stderr_comes_back(tmp_path, capfd):
@@ -427,3 +462,9 @@ def test_plot_summary_writes_a_png(tmp_path):
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     img = cv2.imread(str(path))
     assert img is not None and img.shape == (800, 1000, 3) and img.std() > 10
+    # frames where the person was not detected are shaded grey in every panel
+    seen = np.arange(8) != 4
+    img2 = cv2.imread(str(plot_summary(tmp_path / "s2.png", fk(rot, root)[0], FPS, contacts, np.arange(8) < 6,
+                                       observed=seen)))  # fmt: skip
+    grey = np.all(np.abs(img2.astype(int) - 196) < 12, axis=-1) & ~np.all(np.abs(img.astype(int) - 196) < 12, axis=-1)
+    assert grey.sum() > 2000

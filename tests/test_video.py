@@ -162,6 +162,17 @@ def test_fill_missing_interpolates_gaps_and_holds_ends():
     np.testing.assert_array_equal(again.landmarks33, out.landmarks33)
 
 
+def test_observed_marks_the_frames_fill_missing_gives_no_confidence():
+    det = _synthetic_detections(_PATTERN)  # 10 fps: lead 2, gap 3, gap 7, trail 2 frames
+    for max_gap_s in (0.5, 0.2, 0.0, 1.0):
+        seen = vdet.observed(det, max_gap_s=max_gap_s)
+        np.testing.assert_array_equal(seen, fill_missing(det, max_gap_s=max_gap_s).conf[:, 0] > 0, str(max_gap_s))
+    t = np.arange(len(_PATTERN))
+    np.testing.assert_array_equal(vdet.observed(det, max_gap_s=0.5), ~((t >= 8) & (t <= 14)))
+    np.testing.assert_array_equal(vdet.observed(det, max_gap_s=0.0), det.detected)
+    assert vdet.observed(det, max_gap_s=1.0).all()
+
+
 def test_filled_detections_feed_make_features():
     # Downstream contract: conf is what make_features thresholds, so frames of
     # the long gap (conf 0) come out invalid and the others valid.

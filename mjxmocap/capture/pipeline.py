@@ -584,3 +584,69 @@ def stitch(arr: np.ndarray, num_frames: int, stride: int) -> np.ndarray:
     nw, W = arr.shape[:2]
     parts = [arr[j, :stride] for j in range(nw - 1)] + [arr[nw - 1]]
     return np.concatenate(parts)[:num_frames]
+
+
+# ---------------------------------------------------------------------------
+# Clips with stretches where the person is not seen: one capture per segment
+# ---------------------------------------------------------------------------
+GAP_FALSE = ("success", "contacts")  # outputs that are False on frames outside every segment
+
+
+def observed_segments(observed, min_frames: int = 1) -> list[tuple[int, int]]:
+    """[(start, stop)] of the runs of True in ``observed`` [T] with at least ``min_frames`` frames."""
+    m = np.asarray(observed, bool)
+    edges = np.flatnonzero(np.diff(np.r_[0, m.astype(np.int8), 0]))
+    return [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True) if b - a >= int(min_frames)]
+
+
+def segment_batch(kp2d: np.ndarray, conf: np.ndarray, segments, window: int, stride: int,
+                  num: int | None = None, pad: str = "hold") -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """Each segment [start, stop) of a clip's frames as one clip of the capture's batch.
+
+    kp2d [T, L, 2], conf [T, L] -> [B, NW, W, L, 2], [B, NW, W, L] (B = segments):
+    ``window_batch`` of each segment, NW = ``num`` or the longest segment's window
+    count. Each segment starts its own simulation and its end is padded as a clip's
+    (``pad``), so no window sees the frames between segments.
+    """
+    if not segments:
+        raise ValueError("no segment to capture")
+    need = max(num_windows(b - a, window, stride) for a, b in segments)
+    nw = need if num is None else int(num)
+    if nw < need:
+        raise ValueError(f"{nw} windows cannot hold a segment of {max(b - a for a, b in segments)} frames")
+    parts = [window_batch(kp2d[a:b], conf[a:b], window, stride, nw, pad) for a, b in segments]
+    return np.stack([p[0] for p in parts]), np.stack([p[1] for p in parts])
+
+
+def unsegment(out: dict, segments, num_frames: int, stride: int) -> tuple[dict, np.ndarray]:
+    """The capture's outputs for ``segment_batch``'s clips -> ({key: [T, ...]}, observed [T] bool).
+
+    ``out``: {key: [B, NW, W, ...]} (``PER_WINDOW`` keys are left out). Frames
+    between segments hold the previous segment's last frame (before the first
+    segment: its first frame), with ``success`` and ``contacts`` False there, so
+    every array stays finite and continuous for the exports; ``observed`` marks
+    the frames inside a segment.
+    """
+    idx = np.full(num_frames, -1, np.int64)
+    observed = np.zeros(num_frames, bool)
+    for a, b in segments:
+        idx[a:b] = np.arange(a, b)
+        observed[a:b] = True
+    held = np.maximum.accumulate(idx)  # the last segment frame at or before each frame
+    first = segments[0][0]
+    held[held < 0] = first
+    res = {}
+    for k, v in out.items():
+        if k in PER_WINDOW:
+            continue
+        full = None
+        for i, (a, b) in enumerate(segments):
+            seg = stitch(np.asarray(v[i]), b - a, stride)
+            if full is None:
+                full = np.zeros((num_frames, *seg.shape[1:]), seg.dtype)
+            full[a:b] = seg
+        full = full[held]
+        if k in GAP_FALSE:
+            full[~observed] = False
+        res[k] = full
+    return res, observed

@@ -69,7 +69,9 @@ def estimate_floor(joints_cam: np.ndarray, landmarks_cam: np.ndarray, fps: float
     """Floor plane {normal [3] (camera frame, pointing up), offset (m), ...} from camera-frame joints / landmarks.
 
     joints_cam [T, 24, 3], landmarks_cam [T, L, 3] (e.g. the VAE mean's FK);
-    ``valid`` [T] bool marks frames with a real detection (others ignored).
+    ``valid`` [T] bool marks frames with a real detection (others ignored: each run of
+    valid frames is filtered and differentiated on its own, so invalid frames may hold
+    anything finite).
     The plane is {p : normal . p + offset = 0}; the camera centre (origin)
     is ``offset`` metres above it. The steps and the measured choices of
     each keyword: module doc.
@@ -80,9 +82,15 @@ def estimate_floor(joints_cam: np.ndarray, landmarks_cam: np.ndarray, fps: float
     valid = np.ones(T, bool) if valid is None else np.asarray(valid, bool)
     if valid.sum() < 2:
         raise ValueError("the floor estimate needs at least 2 frames with a detected person")
+    # runs of valid frames: filtered and differentiated on their own, so the frames between
+    # them (a person out of view: anything, however far off) never reach the fit
+    edges = np.flatnonzero(np.diff(np.r_[0, valid.astype(np.int8), 0]))
+    runs = list(zip(edges[::2], edges[1::2], strict=True))
     if smooth_sigma > 0:
-        J = gaussian_filter1d(J, smooth_sigma, axis=0, mode="nearest")
-        L = gaussian_filter1d(L, smooth_sigma, axis=0, mode="nearest")
+        J, L = J.copy(), L.copy()
+        for a, b in runs:
+            J[a:b] = gaussian_filter1d(J[a:b], smooth_sigma, axis=0, mode="nearest")
+            L[a:b] = gaussian_filter1d(L[a:b], smooth_sigma, axis=0, mode="nearest")
     up = J[:, sk.JOINT_ID["neck"]] - J[:, 0]
     up = up[valid] / np.linalg.norm(up[valid], axis=-1, keepdims=True)
     upright = up @ IMAGE_UP > np.cos(np.radians(upright_deg))
@@ -103,7 +111,8 @@ def estimate_floor(joints_cam: np.ndarray, landmarks_cam: np.ndarray, fps: float
     else:  # [T, 1, 3]: the lowest sole point of the frame
         feet = soles[np.arange(T), np.argmin(h, axis=1)][:, None]
     speed = np.full(feet.shape[:2], np.inf)
-    speed[1:-1] = np.linalg.norm(feet[2:] - feet[:-2], axis=-1) * fps / 2
+    for a, b in runs:  # central differences inside each run (its first and last frames: none)
+        speed[a + 1 : b - 1] = np.linalg.norm(feet[a + 2 : b] - feet[a : b - 2], axis=-1) * fps / 2
     stance = valid[:, None] & (speed < max_contact_speed)
     if stance.sum() < 3:  # no slow foot (e.g. running): the lower foot of the lowest third of frames
         low = (feet @ u).min(1)

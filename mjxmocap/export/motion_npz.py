@@ -23,9 +23,11 @@ mjxmocap
   rotations (joint 0 global), our body frame (x forward, y left, z up);
   ``joints`` [T, 24, 3] world joint positions; ``joint_names`` [24];
   ``parents`` [24]; ``shape`` [5]; ``shape_names`` [5]; ``success`` [T] bool
-  (physics tracking held); ``contacts`` [T, 2] bool (left, right foot on the
-  floor), ``contact_names`` [2]; ``fps``; ``up_axis`` = 'z'; ``units`` = 'm';
-  ``format_version``.
+  (physics tracking held); ``observed`` [T] bool (the person was seen: False on
+  the frames between the capture's segments, where the output holds the last
+  pose; absent from files before 2026-12-19, read as all True);
+  ``contacts`` [T, 2] bool (left, right foot on the floor), ``contact_names``
+  [2]; ``fps``; ``up_axis`` = 'z'; ``units`` = 'm'; ``format_version``.
 
 Strings are stored as fixed-width unicode arrays, so ``np.load(path,
 allow_pickle=False)`` reads every key.
@@ -81,6 +83,7 @@ def write_motion_npz(
     *,
     success,
     contacts,
+    observed=None,
 ) -> Path:
     """Write the motion npz described in the module docstring; returns the path.
 
@@ -92,6 +95,7 @@ def write_motion_npz(
       fps: the video's frame rate.
       success: [T] bool, physics tracking held on that frame.
       contacts: [T, 2] bool, (left, right) foot in contact.
+      observed: [T] bool, the person was seen (default: every frame).
     """
     rotmats = _checks.rotation_frames("rotmats", rotmats)
     t = rotmats.shape[0]
@@ -101,6 +105,7 @@ def write_motion_npz(
     fps = _checks.positive_fps(fps)
     success = _checks.bool_frames("success", success, (), t)
     contacts = _checks.bool_frames("contacts", contacts, (2,), t)
+    observed = np.ones(t, bool) if observed is None else _checks.bool_frames("observed", observed, (), t)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("wb") as fh:  # a file object: np.savez would append '.npz' to a str path without one
@@ -117,6 +122,7 @@ def write_motion_npz(
             shape=shape,
             shape_names=np.array(sk.SHAPE_NAMES),
             success=success,
+            observed=observed,
             contacts=contacts,
             contact_names=np.array(CONTACT_NAMES),
             fps=np.float64(fps),
@@ -155,8 +161,9 @@ def read_motion_npz(path) -> dict:
     for k in ("joint_names", "shape_names", "contact_names"):
         out[k] = tuple(str(s) for s in out[k])
     t = out["rotmats"].shape[0]
+    out.setdefault("observed", np.ones(t, bool))  # files before 2026-12-19
     for k, tail in (("poses", (72,)), ("trans", (3,)), ("root_trans", (3,)), ("joints", (sk.NUM_JOINTS, 3)),
-                    ("success", ()), ("contacts", (2,))):  # fmt: skip
+                    ("success", ()), ("observed", ()), ("contacts", (2,))):  # fmt: skip
         if out[k].shape != (t, *tail):
             raise ValueError(f"{path}: {k} has shape {out[k].shape}, expected {(t, *tail)}")
     return out

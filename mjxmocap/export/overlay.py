@@ -3,7 +3,9 @@
 Per output frame: bones (``skeleton.PARENTS``) of the simulated body projected
 with the capture's camera, green where physics tracking held (``success``) and
 red where it failed; the detected 2D landmarks as yellow dots whose opacity is
-the detector's confidence. A two-line legend sits at the top-left.
+the detector's confidence. A two-line legend sits at the top-left. On frames
+between the capture's segments (``observed`` False: the person was not seen
+and the output holds a pose) no body is drawn and the legend says so.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ OK_BGR = (40, 220, 40)
 FAIL_BGR = (40, 40, 235)
 DOT_BGR = (0, 230, 255)
 LEGEND = ("physics body: green = tracked, red = failed", "dots: 2D detections, opacity = confidence")
+UNSEEN = "person not detected here: no capture (the output holds the last pose)"
 
 
 def project_joints(camera: pinhole.Camera, joints_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -53,22 +56,24 @@ def draw_overlay_frame(
     kp2d: np.ndarray,
     conf: np.ndarray,
     legend: bool = True,
+    observed: bool = True,
 ) -> np.ndarray:
     """A new BGR frame: skeleton ``pixels`` [24, 2] (bones with both ends in front of the camera) and dots.
 
     ``kp2d`` [L, 2] / ``conf`` [L]: a dot is skipped where either is not finite
-    or conf <= 0; opacity = clip(conf, 0, 1).
+    or conf <= 0; opacity = clip(conf, 0, 1). ``observed`` False: no skeleton, and
+    the legend says that the person was not seen.
     """
     h, w = frame_bgr.shape[:2]
     out = frame_bgr.copy()
     thick = max(2, round(min(h, w) / 240))
     limit = 8.0 * max(h, w)  # keeps cv2's integer coordinates in range for points near the camera plane
     colour = OK_BGR if ok else FAIL_BGR
-    for j in range(1, sk.NUM_JOINTS):
+    for j in range(1, sk.NUM_JOINTS if observed else 0):
         p = int(sk.PARENTS[j])
         if depth[j] > 0 and depth[p] > 0:
             cv2.line(out, _pt(pixels[p], limit), _pt(pixels[j], limit), colour, thick, cv2.LINE_AA)
-    for j in range(sk.NUM_JOINTS):
+    for j in range(sk.NUM_JOINTS if observed else 0):
         if depth[j] > 0:
             cv2.circle(out, _pt(pixels[j], limit), thick + 1, colour, -1, cv2.LINE_AA)
 
@@ -86,7 +91,7 @@ def draw_overlay_frame(
             roi = out[y0:y1, x0:x1].astype(np.float32)
             out[y0:y1, x0:x1] = np.round(roi * (1 - a) + np.array(DOT_BGR, np.float32) * a).astype(np.uint8)
     if legend:
-        _video.put_label(out, LEGEND)
+        _video.put_label(out, LEGEND if observed else (*LEGEND, UNSEEN))
     return out
 
 
@@ -111,6 +116,7 @@ def write_overlay(
     success=None,
     frame_indices=None,
     progress: bool = True,
+    observed=None,
 ) -> str:
     """Write the overlay video; returns the fourcc used ('avc1' or 'mp4v', see ``_video``).
 
@@ -125,6 +131,8 @@ def write_overlay(
         0..T-1. The output has one frame per row, at the video's rate divided by
         the median step, so it plays in real time.
       progress: show a tqdm bar.
+      observed: [T] bool, the person was seen (default: every row); no body is
+        drawn on the other rows.
     """
     joints = _checks.frames_array("joints_world", joints_world, (sk.NUM_JOINTS, 3))
     t = joints.shape[0]
@@ -134,6 +142,7 @@ def write_overlay(
         raise ValueError(f"kp2d / conf must be [T={t}, {sk.NUM_LANDMARKS}, 2] / [T, {sk.NUM_LANDMARKS}], "
                          f"got {kp.shape} / {cf.shape}")  # fmt: skip
     ok = np.ones(t, bool) if success is None else _checks.bool_frames("success", success, (), t)
+    seen = np.ones(t, bool) if observed is None else _checks.bool_frames("observed", observed, (), t)
     idx = _frame_indices(frame_indices, t)
 
     fps, count, width, height = _video.video_info(video_path)
@@ -160,7 +169,8 @@ def write_overlay(
             if not got:
                 raise ValueError(f"{video_path}: cannot read frame {idx[i]}")
             current += 1
-            writer.write(draw_overlay_frame(frame, pixels[i], depth[i], bool(ok[i]), kp[i], cf[i]))
+            writer.write(draw_overlay_frame(frame, pixels[i], depth[i], bool(ok[i]), kp[i], cf[i],
+                                            observed=bool(seen[i])))
     finally:
         cap.release()
         writer.release()

@@ -31,6 +31,9 @@ Metrics of :func:`motion_quality` (lengths in mm):
 - ``contact_share_left`` / ``contact_share_right``; ``jitter_m_s3`` (mean norm
   of the third difference x fps^3, ``eval.metrics.jitter``); ``success_share``
   when ``success`` is given; ``frames``, ``fps``, ``duration_s``.
+- With ``observed`` (the frames inside the capture's segments, where the person
+  was seen), every metric counts observed frames only and ``observed_share``
+  says how many; shares are of the observed frames.
 """
 
 from __future__ import annotations
@@ -61,11 +64,15 @@ def sole_clearance(joints: np.ndarray, floor_z: float = 0.0, shape=sk.DEFAULT_SH
     return np.stack([c[:, list(LEFT_FOOT)].min(-1), c[:, list(RIGHT_FOOT)].min(-1)], -1)
 
 
-def motion_quality(joints, fps: float, contacts, floor_z: float = 0.0, *, shape=None, success=None) -> dict:
+def motion_quality(joints, fps: float, contacts, floor_z: float = 0.0, *, shape=None, success=None,
+                   observed=None) -> dict:  # fmt: skip
     """Plausibility metrics of world joints [T, 24, 3] with foot contacts [T, 2] (see module doc).
 
     ``shape`` (default the average adult) sets the rest sole heights;
-    ``success`` [T] bool adds ``success_share``.
+    ``success`` [T] bool adds ``success_share``. ``observed`` [T] bool: only these
+    frames count (a frame pair or a jitter stretch only if all its frames are
+    observed); the frames between a capture's segments, where the person was not
+    seen and the output holds a pose, are left out. It adds ``observed_share``.
     """
     joints = _checks.frames_array("joints", joints, (sk.NUM_JOINTS, 3))
     t = joints.shape[0]
@@ -80,10 +87,14 @@ def motion_quality(joints, fps: float, contacts, floor_z: float = 0.0, *, shape=
     feet = np.array(LEFT_FOOT + RIGHT_FOOT)
     soles = joints[:, feet].copy()
     soles[..., 2] -= sole_heights(shape)[feet]
-    pen_mean, pen_max, pen_share = metrics.ground_penetration(soles, foot_joints=None, ground_z=floor_z)
 
     if success is not None:
         success = _checks.bool_frames("success", success, (), t)
+    obs = np.ones(t, bool) if observed is None else _checks.bool_frames("observed", observed, (), t)
+    if not obs.any():
+        raise ValueError("motion_quality needs at least one observed frame")
+    pen_mean, pen_max, pen_share = metrics.ground_penetration(soles, obs, foot_joints=None, ground_z=floor_z)
+    contacts = contacts & obs[:, None]
 
     def sliding(mask_of_foot):
         """Pooled sliding (mm) and per foot, each foot's frames masked by mask_of_foot(col)."""
@@ -103,10 +114,12 @@ def motion_quality(joints, fps: float, contacts, floor_z: float = 0.0, *, shape=
         per_foot["foot_sliding_tracked_mm"] = sliding(lambda col: contacts[:, col] & success)[0]
 
     any_contact = contacts.any(-1)
+    airborne = ~any_contact & obs
     out = {
         "frames": t,
         "fps": fps,
         "duration_s": t / fps,
+        "observed_share": float(np.mean(obs)),
         "floor_z_m": floor_z,
         "penetration_mean_mm": float(pen_mean),
         "penetration_max_mm": float(pen_max),
@@ -114,14 +127,14 @@ def motion_quality(joints, fps: float, contacts, floor_z: float = 0.0, *, shape=
         "foot_sliding_mm": slide,
         **per_foot,
         "floating_mm": float(metrics.floating(soles, any_contact, ground_z=floor_z)),
-        "airborne_height_mm": float(metrics.floating(soles, ~any_contact, ground_z=floor_z)),
-        "airborne_share": float(np.mean(~any_contact)),
-        "contact_share_left": float(np.mean(contacts[:, 0])),
-        "contact_share_right": float(np.mean(contacts[:, 1])),
-        "jitter_m_s3": float(metrics.jitter(joints, fps)) if t >= 4 else 0.0,
+        "airborne_height_mm": float(metrics.floating(soles, airborne, ground_z=floor_z)),
+        "airborne_share": float(airborne.sum() / obs.sum()),
+        "contact_share_left": float(contacts[:, 0].sum() / obs.sum()),
+        "contact_share_right": float(contacts[:, 1].sum() / obs.sum()),
+        "jitter_m_s3": float(metrics.jitter(joints, fps, mask=obs)) if t >= 4 else 0.0,
     }
     if success is not None:
-        out["success_share"] = float(np.mean(success))
+        out["success_share"] = float((success & obs).sum() / obs.sum())
     return out
 
 

@@ -274,6 +274,19 @@ def fill_missing(det: Detections, *, max_gap_s: float = 0.5, conf_factor: float 
     )
 
 
+def observed(det: Detections, *, max_gap_s: float = 0.5) -> np.ndarray:
+    """[T] bool: False on the frames of gaps in the detection longer than ``max_gap_s`` seconds.
+
+    Those are the frames :func:`fill_missing` gives zero confidence: the person
+    is out of view or hidden for longer than the capture can bridge. The
+    capture splits a clip at them (``capture.pipeline.observed_segments``);
+    shorter gaps stay inside a segment, interpolated at lower confidence.
+    """
+    max_gap_s = _number("max_gap_s", max_gap_s, 0)
+    _, _, gap = _gap_lengths(det.detected)
+    return gap <= max_gap_s * det.fps + 1e-9
+
+
 def trim(det: Detections) -> Detections:
     """The rows from the first to the last detected frame (``frame_time`` keeps the video clock)."""
     idx = np.flatnonzero(det.detected)
