@@ -5,8 +5,10 @@
         [--steps 5] [--physics-steps 2] [--seed 0] [--no-render] [--no-overlay]
 
 Stages (each prints its time): decode + 2D pose (MediaPipe, offline, one
-followed person; frames without a detection are interpolated and flagged),
-resampling to the models' 30 fps, camera intrinsics (``--calib`` TOML of
+followed person; frames without a detection are interpolated and flagged;
+where the person is lost for longer than 0.5 s the clip is split, each
+segment is captured on its own and the frames between hold the last pose,
+flagged ``observed`` = False), resampling to the models' 30 fps, camera intrinsics (``--calib`` TOML of
 Pose2Sim / Sports2D / anipose, ``--focal`` in pixels, or a 55 deg horizontal
 field of view), the floor and camera height / pitch from the kinematic
 estimate's feet (``capture.world``; ``--calib-extrinsics`` uses the
@@ -16,14 +18,15 @@ over all windows), resampling back to the video's frame rate, and the
 outputs in ``--out``:
 
 - ``motion.npz``: joint rotations (AMASS/SMPL-style ``poses``, ``trans``,
-  ``mocap_framerate``), 3D joints, per-frame success and contacts;
+  ``mocap_framerate``), 3D joints, per-frame success, contacts and
+  ``observed`` (the person detected);
 - ``motion.bvh``: Blender-ready (Y up, metres; tick "Update Scene FPS");
 - ``qpos.npy``: MuJoCo qpos of the humanoid (``mjxmocap.body.humanoid``);
 - ``overlay.mp4``: the video with the projected physics skeleton and the 2D;
 - ``render.mp4``: the simulated humanoid on the floor from the side;
 - ``plots.png``: foot heights / contacts, joint speeds, success over time;
-- ``summary.json``: timings per stage, success rate, penetration, sliding,
-  floating, camera estimate; ``detections.npz``: the 2D (reused by a re-run
+- ``summary.json``: timings per stage, the segments, success rate,
+  penetration, sliding, floating (over the observed frames), camera estimate; ``detections.npz``: the 2D (reused by a re-run
   with ``--reuse-detections``).
 
 Exit codes: 0 done, 2 bad input (missing / unreadable video, bad calib,
