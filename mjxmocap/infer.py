@@ -26,8 +26,9 @@ outputs in ``--out``:
 - ``render.mp4``: the simulated humanoid on the floor from the side;
 - ``plots.png``: foot heights / contacts, joint speeds, success over time;
 - ``summary.json``: timings per stage, the segments, success rate,
-  penetration, sliding, floating (over the observed frames), camera estimate; ``detections.npz``: the 2D (reused by a re-run
-  with ``--reuse-detections``).
+  penetration, sliding, floating (over the observed frames), camera
+  estimate, warnings; ``detections.npz``: the 2D (reused by a re-run with
+  ``--reuse-detections``).
 
 Exit codes: 0 done, 2 bad input (missing / unreadable video, bad calib,
 bad arguments), 3 no usable person (none found, or too few frames).
@@ -50,6 +51,11 @@ MIN_FRAMES = 15  # 0.5 s at 30 fps
 # below this share of detected frames with every landmark in the image, warn: with 10 % of the
 # landmarks out of frame the lifting's held-out PA-MPJPE was 55.5 mm, not 40.8 (lifting_camera_aim.json)
 WHOLE_BODY_WARN = 0.9
+# below this many frames with a foot at rest, warn that the fitted floor may be tilted: on the held-out
+# 10-s clips such fits were tilted 12.1 degrees on average and the floor under the person was 67 mm off
+# (median), against 1.9 degrees and 19 mm with more (9 of 24 fits: the jog, the dance, the get-up;
+# floor_estimate.json)
+FLOOR_STANCE_WARN = 20
 # a clip this many windows (of 32 frames) shorter than the video promised reuses the
 # program compiled beside the detection, padded: on the 2-core CPU a window costs ~0.3 s
 # to capture and a compile ~25 s
@@ -135,6 +141,7 @@ def run(args, log=print) -> dict:
     from mjxmocap.vision import features as feat
 
     timings: dict = {}
+    warnings: list[str] = []  # also in summary.json
     _prepare_out(args.out)
     if not args.no_compile_cache:
         log(f"compile cache: {P.enable_compile_cache()}")
@@ -218,6 +225,8 @@ def run(args, log=print) -> dict:
         log(f"  person in {n_det} of {det.num_frames} frames (after trimming to the detected span)")
         whole_body = float(det.in_image().all(-1)[det.detected].mean()) if n_det else 0.0
         if whole_body < WHOLE_BODY_WARN:
+            warnings.append(f"part of the body is outside the image in {100 * (1 - whole_body):.0f} % of the "
+                            "detected frames")
             log(f"  warning: part of the body is outside the image in {100 * (1 - whole_body):.0f} % of the "
                 "detected frames; the 3D estimate is weaker there (README: 'Getting a good capture')")
     det30 = vdet.resample_detections(det, vio.MODEL_FPS)
@@ -254,6 +263,10 @@ def run(args, log=print) -> dict:
             J, L = JL["J"], JL["L"]
             valid = seen & (np.asarray(det30.detected) | (conf.max(-1) > 0.3))
             cam, cam_info, _ = world.fitted_camera(cam0, J, L, vio.MODEL_FPS, valid=valid)
+            if cam_info["stance_frames"] < FLOOR_STANCE_WARN:
+                warnings.append(f"the floor was fitted to only {cam_info['stance_frames']} frames with a foot at "
+                                "rest: it may be tilted (README: 'Getting a good capture')")
+                log(f"  warning: {warnings[-1]}; with a calibration, --calib-extrinsics takes its floor")
         log("  " + ", ".join(f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}" for k, v in cam_info.items()))
 
     inputs = capture_inputs(kpw, cfw, cam)
@@ -305,7 +318,7 @@ def run(args, log=print) -> dict:
     if not args.no_render:
         with stage("render side view", timings, log):
             render_backend = export.render_side_view(os.path.join(args.out, "render.mp4"), qpos, fps, spec=spec,
-                                                     progress=not args.quiet)  # fmt: skip
+                                                     progress=not args.quiet, observed=seen)  # fmt: skip
 
     quality = export.motion_quality(joints, fps, contacts, shape=shape, success=success, observed=seen)
     # the segments in video frames: [first, last] of each run of seen rows
@@ -325,7 +338,7 @@ def run(args, log=print) -> dict:
         "weights": {k: os.path.relpath(v) for k, v in models.paths.items()},
         "render_backend": render_backend, "timings_s": timings,
         "machine": {"host": platform.node(), "device": str(jax.devices()[0]), "cpus": os.cpu_count()},
-        "helper_forces": "none",
+        "helper_forces": "none", "warnings": warnings,
     }  # fmt: skip
     export.write_summary(os.path.join(args.out, "summary.json"), summary)
     log(f"success {100 * summary['success_rate']:.1f}% of frames; outputs in {args.out}")

@@ -403,6 +403,8 @@ def test_infer_cli_on_the_demo_clip(tmp_path, monkeypatch):
     assert q.shape[0] == mot["joints"].shape[0] and np.all(np.isfinite(q))
     summary = json.loads((out / "summary.json").read_text())
     assert 0.0 <= summary["success_rate"] <= 1.0
+    few_stance = summary["camera"]["stance_frames"] < infer.FLOOR_STANCE_WARN
+    assert any("frames with a foot at rest" in w for w in summary["warnings"]) == few_stance
     det = vdet.trim(vdet.load_detections(out / "detections.npz"))
     assert summary["whole_body_in_image_share"] == float(det.in_image().all(-1)[det.detected].mean())
     assert set(summary["timings_s"]) >= {"detect 2D", "compile capture", "capture (physics-guided diffusion)"}

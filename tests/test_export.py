@@ -420,6 +420,19 @@ def test_render_side_view(tmp_path, spec):
     _check_side_video(out)
 
 
+def test_render_side_view_labels_a_held_pose(tmp_path, spec):
+    """Rows where the person was not detected hold the last pose: rendered once, their label says so."""
+    q = rest_qpos(spec, 4)
+    q[2:] = q[1]
+    out = tmp_path / "held.mp4"
+    render_side_view(out, q, FPS, spec, width=480, height=96, progress=False, observed=[True, True, False, False])
+    f = _frames(out).astype(float)
+    # past the end of the short label, inside the long one: the label's black box
+    black = (f[:, -12:, 150:300].max(-1) < 15).mean(axis=(1, 2))
+    assert black[2] > 0.15 and black[3] > 0.15 and black[1] < 0.05, black  # measured: 0.27 and 0.008
+    np.testing.assert_allclose(f[2, :-20], f[3, :-20], atol=3)  # the same picture above the label
+
+
 def test_render_shadow_follows_the_humanoid(tmp_path, spec):
     # 6 m from the origin, beyond the reach of a light that stays where the model put it
     q = rest_qpos(spec, 2, speed=0.0)

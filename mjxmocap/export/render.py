@@ -59,8 +59,12 @@ def _follow_pelvis(model: mujoco.MjModel, light_pos0: np.ndarray, qpos_row: np.n
     model.light_pos[:, :2] = light_pos0[:, :2] + qpos_row[:2]
 
 
-def _time_label(img: np.ndarray, i: int, fps: float) -> np.ndarray:
-    return _video.put_label(np.ascontiguousarray(img), (f"frame {i}  t = {i / fps:.2f} s",), bottom=True)
+def _time_text(i: int, fps: float, seen: bool = True) -> str:
+    return f"frame {i}  t = {i / fps:.2f} s" + ("" if seen else "  person not detected: pose held")
+
+
+def _time_label(img: np.ndarray, i: int, fps: float, seen: bool = True) -> np.ndarray:
+    return _video.put_label(np.ascontiguousarray(img), (_time_text(i, fps, seen),), bottom=True)
 
 
 def body_positions(spec: humanoid.HumanoidSpec, qpos: np.ndarray) -> np.ndarray:
@@ -74,23 +78,26 @@ def body_positions(spec: humanoid.HumanoidSpec, qpos: np.ndarray) -> np.ndarray:
     return out
 
 
-def _render_mujoco(renderer, model, spec, q, fps, writer, cam_cfg, progress) -> None:
+def _render_mujoco(renderer, model, spec, q, fps, writer, cam_cfg, progress, seen) -> None:
     data = mujoco.MjData(model)
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
     cam.distance, cam.azimuth, cam.elevation = cam_cfg["distance"], cam_cfg["azimuth"], cam_cfg["elevation"]
     pelvis = int(spec.body_ids[0])
     light_pos0 = model.light_pos.copy()
+    img = None
     for i in tqdm(range(q.shape[0]), desc="render", unit="frame", disable=not progress):
-        data.qpos[:] = q[i]
-        _follow_pelvis(model, light_pos0, q[i])
-        mujoco.mj_forward(model, data)
-        cam.lookat[:] = (data.xpos[pelvis, 0], data.xpos[pelvis, 1], cam_cfg["height"])
-        renderer.update_scene(data, cam)
-        _video.write_frame(writer, _time_label(renderer.render(), i, fps))
+        if img is None or not np.array_equal(q[i], q[i - 1]):  # a held pose (between segments) renders once
+            data.qpos[:] = q[i]
+            _follow_pelvis(model, light_pos0, q[i])
+            mujoco.mj_forward(model, data)
+            cam.lookat[:] = (data.xpos[pelvis, 0], data.xpos[pelvis, 1], cam_cfg["height"])
+            renderer.update_scene(data, cam)
+            img = renderer.render().copy()
+        _video.write_frame(writer, _time_label(img, i, fps, bool(seen[i])))
 
 
-def _render_matplotlib(spec, q, fps, writer, width, height, cam_cfg, reason, progress) -> None:
+def _render_matplotlib(spec, q, fps, writer, width, height, cam_cfg, reason, progress, seen) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -129,7 +136,7 @@ def _render_matplotlib(spec, q, fps, writer, width, height, cam_cfg, reason, pro
         c = float(centre @ right)
         marks = np.arange(np.floor((c - half_u) / 0.5), np.ceil((c + half_u) / 0.5) + 1) * 0.5 - c
         ticks.set_data(marks, np.zeros_like(marks))
-        clock.set_text(f"frame {i}  t = {i / fps:.2f} s")
+        clock.set_text(_time_text(i, fps, bool(seen[i])))
         canvas.draw()
         img = np.asarray(canvas.buffer_rgba())[..., :3]
         if img.shape[:2] != (height, width):
@@ -150,6 +157,7 @@ def render_side_view(
     azimuth_deg: float = 90.0,
     elevation_deg: float = -8.0,
     distance: float | None = None,
+    observed=None,
 ) -> str:
     """Render ``qpos`` [T, nq] rows of ``spec``'s humanoid to an mp4 at ``fps``; returns the backend used.
 
@@ -161,6 +169,8 @@ def render_side_view(
       azimuth_deg / elevation_deg: MuJoCo free-camera angles (the fallback is
         orthographic and ignores the elevation).
       distance: camera distance from the pelvis, default 2 x stature.
+      observed: [T] bool, the person was detected (default: every row); the
+        other rows say so in their time label.
     Returns:
       "mujoco" or "matplotlib".
     """
@@ -169,6 +179,7 @@ def render_side_view(
     spec = spec or humanoid.build()
     q = check_qpos(qpos, spec.model.nq)
     fps = _checks.positive_fps(fps)
+    seen = np.ones(q.shape[0], bool) if observed is None else _checks.bool_frames("observed", observed, (), q.shape[0])
     width, height = int(width), int(height)
     if width < 16 or height < 16:
         raise ValueError(f"image size must be at least 16 x 16, got {width} x {height}")
@@ -196,9 +207,9 @@ def render_side_view(
     writer, _ = _video.open_writer(Path(out_path), fps, width, height)
     try:
         if renderer is not None:
-            _render_mujoco(renderer, model, spec, q, fps, writer, cam_cfg, progress)
+            _render_mujoco(renderer, model, spec, q, fps, writer, cam_cfg, progress, seen)
             return "mujoco"
-        _render_matplotlib(spec, q, fps, writer, width, height, cam_cfg, reason, progress)
+        _render_matplotlib(spec, q, fps, writer, width, height, cam_cfg, reason, progress, seen)
         return "matplotlib"
     finally:
         writer.release()
