@@ -32,7 +32,8 @@ share of fits tilted more than 5 degrees. Variants (``VARIANTS``): the
 default estimator, the one before 2026-12-18 (the single lowest sole point
 per frame of the unfiltered estimate, no level-camera prior, every frame
 for the up prior, one plain fit), and the default with each of its parts
-taken out. Writes the JSON and a plot
+taken out (``no_prior_boost``: the default of 2026-12-18, night, whose prior
+did not weigh more when few stance points are found). Writes the JSON and a plot
 beside it (.png).
 """
 
@@ -91,12 +92,14 @@ def floor_errors(fit: dict, cam, joints_cam: np.ndarray, gt_soles_w: np.ndarray)
 # and the default with one of its parts taken out
 VARIANTS = {
     "default": {},
-    "before": {"smooth_sigma": 0.0, "roll_weight": 0.0, "upright_deg": 180.0, "robust_iters": 0, "per_foot": False},
+    "before": {"smooth_sigma": 0.0, "roll_weight": 0.0, "upright_deg": 180.0, "robust_iters": 0, "per_foot": False,
+               "prior_points": 0.0},
     "no_filter": {"smooth_sigma": 0.0},
     "lowest_point_only": {"per_foot": False},
     "no_level_prior": {"roll_weight": 0.0},
     "all_frames_for_up": {"upright_deg": 180.0},
     "no_robust_fit": {"robust_iters": 0},
+    "no_prior_boost": {"prior_points": 0.0},  # the default of 2026-12-18 (night)
 }
 
 

@@ -100,7 +100,8 @@ def test_sole_heights_from_body_poses_match_mujoco_geoms():
 
 
 # -- floor and camera from the feet ----------------------------------------------------
-BEFORE_2026_12_18 = dict(smooth_sigma=0.0, roll_weight=0.0, upright_deg=180.0, robust_iters=0, per_foot=False)
+BEFORE_2026_12_18 = dict(smooth_sigma=0.0, roll_weight=0.0, upright_deg=180.0, robust_iters=0, per_foot=False,
+                         prior_points=0.0)
 
 
 def test_floor_estimate_recovers_camera_height_and_pitch():
@@ -177,6 +178,7 @@ def test_floor_estimate_ignores_what_the_invalid_frames_hold():
     J, L, n_true = _noisy_estimate(1, 200)
     valid = np.ones(200, bool)
     valid[80:120] = False
+    valid[[1, 3, 4, 150]] = False  # runs of 1 and 2 frames too (frames 0, 2, 149): no speed, no crash
     fits = []
     for junk in (0.0, 25.0, -1e3):
         Jj, Lj = J.copy(), L.copy()

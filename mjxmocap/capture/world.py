@@ -22,7 +22,10 @@ estimate's feet:
    tilting the plane away from ``u`` cost something, so a walk along one
    line (whose points fix only one tilt axis) falls back to ``u`` for the
    other; the ``roll_weight`` term holds the camera level unless many
-   stance points say otherwise. ``robust_iters`` re-fits weight the points
+   stance points say otherwise. With fewer stance points than
+   ``prior_points`` (running, dancing: few slow feet) both terms are scaled
+   by ``prior_points / points``, so a handful of points cannot tilt the
+   floor far from the prior. ``robust_iters`` re-fits weight the points
    by Tukey's biweight of their distance to the plane, so a few wrong
    depths do not tilt it;
 5. plane offset: the median stance-point height minus the sole landmarks'
@@ -65,7 +68,7 @@ def sole_rest_height(shape=sk.DEFAULT_SHAPE) -> float:
 def estimate_floor(joints_cam: np.ndarray, landmarks_cam: np.ndarray, fps: float = 30.0, valid=None, *,
                    max_contact_speed: float = 0.3, prior_weight: float = 0.003, roll_weight: float = 0.03,
                    upright_deg: float = 45.0, smooth_sigma: float = 2.0, robust_iters: int = 3,
-                   per_foot: bool = True, shape=sk.DEFAULT_SHAPE) -> dict:  # fmt: skip
+                   per_foot: bool = True, prior_points: float = 20.0, shape=sk.DEFAULT_SHAPE) -> dict:  # fmt: skip
     """Floor plane {normal [3] (camera frame, pointing up), offset (m), ...} from camera-frame joints / landmarks.
 
     joints_cam [T, 24, 3], landmarks_cam [T, L, 3] (e.g. the VAE mean's FK);
@@ -112,7 +115,8 @@ def estimate_floor(joints_cam: np.ndarray, landmarks_cam: np.ndarray, fps: float
         feet = soles[np.arange(T), np.argmin(h, axis=1)][:, None]
     speed = np.full(feet.shape[:2], np.inf)
     for a, b in runs:  # central differences inside each run (its first and last frames: none)
-        speed[a + 1 : b - 1] = np.linalg.norm(feet[a + 2 : b] - feet[a : b - 2], axis=-1) * fps / 2
+        if b - a >= 3:
+            speed[a + 1 : b - 1] = np.linalg.norm(feet[a + 2 : b] - feet[a : b - 2], axis=-1) * fps / 2
     stance = valid[:, None] & (speed < max_contact_speed)
     if stance.sum() < 3:  # no slow foot (e.g. running): the lower foot of the lowest third of frames
         low = (feet @ u).min(1)
@@ -121,7 +125,9 @@ def estimate_floor(joints_cam: np.ndarray, landmarks_cam: np.ndarray, fps: float
         stance[np.arange(T), np.argmin(feet @ u, axis=1)] = lowest
     pts = feet[stance]
     ex = np.array([1.0, 0.0, 0.0])
-    prior_A = prior_weight * (np.eye(3) - np.outer(u, u)) + roll_weight * np.outer(ex, ex)
+    # with fewer stance points than prior_points, the prior weighs more (as that many points would)
+    boost = max(1.0, float(prior_points) / max(len(pts), 1))
+    prior_A = boost * (prior_weight * (np.eye(3) - np.outer(u, u)) + roll_weight * np.outer(ex, ex))
     w, n, c = np.ones(len(pts)), u, pts.mean(0)
     for it in range(1 + int(robust_iters)):
         if it:  # Tukey's biweight on the last fit's residuals, scaled by their MAD (at least 5 mm)
