@@ -52,9 +52,9 @@ MIN_FRAMES = 15  # 0.5 s at 30 fps
 # landmarks out of frame the lifting's held-out PA-MPJPE was 55.5 mm, not 40.8 (lifting_camera_aim.json)
 WHOLE_BODY_WARN = 0.9
 # below this many frames with a foot at rest, warn that the fitted floor may be tilted: on the held-out
-# 10-s clips such fits were tilted 12.1 degrees on average and the floor under the person was 67 mm off
-# (median), against 1.9 degrees and 19 mm with more (9 of 24 fits: the jog, the dance, the get-up;
-# floor_estimate.json)
+# 10-s clips such fits were tilted 10.3 degrees on average and the floor under the person was 38 mm off
+# (median), against 1.9 degrees and 19 mm with more (9 of 24 fits: the jog, the dance, the get-up, the
+# zombie walk; floor_estimate.json of 2026-12-19)
 FLOOR_STANCE_WARN = 20
 # a clip this many windows (of 32 frames) shorter than the video promised reuses the
 # program compiled beside the detection, padded: on the 2-core CPU a window costs ~0.3 s
