@@ -433,6 +433,14 @@ def test_render_side_view_labels_a_held_pose(tmp_path, spec):
     np.testing.assert_allclose(f[2, :-20], f[3, :-20], atol=3)  # the same picture above the label
 
 
+def test_render_floor_mirrors_nothing(spec):
+    """A mirrored leg under the floor reads as a leg sunk through it: the render's copy of the model
+    reflects nothing, and the spec's model (shared, also what qpos.npy replays in) keeps its floor."""
+    m = render._offscreen_model(spec.model, 128, 96)
+    assert np.all(m.mat_reflectance == 0.0)
+    assert spec.model.mat_reflectance[spec.model.geom_matid[spec.floor_geom]] > 0.0
+
+
 def test_render_shadow_follows_the_humanoid(tmp_path, spec):
     # 6 m from the origin, beyond the reach of a light that stays where the model put it
     q = rest_qpos(spec, 2, speed=0.0)

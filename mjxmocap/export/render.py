@@ -45,12 +45,18 @@ def _offscreen_model(model: mujoco.MjModel, width: int, height: int) -> mujoco.M
     humanoid's shadow stays under it wherever it walks: a directional light
     shadows only a region of a few metres around its position, and the
     shadow is where a viewer sees a foot meet the floor.
+
+    Its materials reflect nothing: the floor's mirror image of a leg reads as
+    a leg sunk through the floor, the very thing a viewer checks the render
+    for, and the mirror pass costs time (640 x 480 on a 2-core CPU, llvmpipe:
+    73 -> 61 ms a frame; 2026-12-20).
     """
     g = model.vis.global_
     model = copy.deepcopy(model)
     model.vis.global_.offwidth = max(width, g.offwidth)
     model.vis.global_.offheight = max(height, g.offheight)
     model.vis.quality.shadowsize = min(int(model.vis.quality.shadowsize), SHADOW_SIZE)
+    model.mat_reflectance[:] = 0.0
     return model
 
 
