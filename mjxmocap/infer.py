@@ -60,6 +60,10 @@ FLOOR_STANCE_WARN = 20
 # program compiled beside the detection, padded: on the 2-core CPU a window costs ~0.3 s
 # to capture and a compile ~25 s
 EARLY_SLACK_WINDOWS = 8
+# 2D detection in chunks at once (``video.detect.detect_video(workers=)``): each worker process
+# holds a MediaPipe (peak 0.35 GB at 1768x994: experiments/results/bench_detect.json); clips
+# shorter than two chunks stay one pass
+MAX_DETECT_WORKERS = 8
 
 
 class InputError(ValueError):
@@ -217,8 +221,9 @@ def run(args, log=print) -> dict:
             det = vdet.load_detections(cache)
             log(f"  reused {cache}")
         else:
+            workers = args.detect_workers or min(os.cpu_count() or 1, MAX_DETECT_WORKERS)
             det = vdet.detect_video(args.video, max_frames=args.max_frames, start_frame=args.start_frame,
-                                    person_box=person_box, progress=not args.quiet)  # fmt: skip
+                                    person_box=person_box, progress=not args.quiet, workers=workers)  # fmt: skip
             vdet.save_detections(cache, det)
         det = vdet.trim(det)
         n_det = int(det.detected.sum())
@@ -379,6 +384,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--denoiser", help="denoiser weights")
     ap.add_argument("--policy", help="tracking policy weights")
     ap.add_argument("--reuse-detections", action="store_true", help="reuse OUT/detections.npz if present")
+    from mjxmocap.video.detect import CHUNK_MIN_FRAMES
+
+    ap.add_argument("--detect-workers", type=int, default=None,
+                    help="processes that detect the 2D pose at once, each over its own chunk of at least "
+                         f"{CHUNK_MIN_FRAMES} frames (default: the CPU count, at most {MAX_DETECT_WORKERS}; "
+                         "1: one pass)")  # fmt: skip
     ap.add_argument("--no-render", action="store_true")
     ap.add_argument("--no-overlay", action="store_true")
     ap.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -396,6 +407,8 @@ def main(argv=None) -> int:
             raise InputError(f"--start-frame must be >= 0, got {args.start_frame}")
         if args.max_frames is not None and args.max_frames < 1:
             raise InputError("--max-frames must be >= 1")
+        if args.detect_workers is not None and args.detect_workers < 1:
+            raise InputError(f"--detect-workers must be >= 1, got {args.detect_workers}")
         if args.hypotheses < 1:
             raise InputError(f"--hypotheses must be >= 1, got {args.hypotheses}")
         if args.smooth is not None and args.smooth < 0:

@@ -498,6 +498,86 @@ def test_start_and_max_frames(tmp_path):
     np.testing.assert_allclose(_torso_centres(det)[0], _centre((40 + 30, 100, PW, PH)), atol=2.0)
 
 
+# -- chunks tracked at once (workers > 1): threads here, sharing the stand-in estimator ---------------
+def _chunked(monkeypatch, min_frames=20):
+    """Chunks of >= min_frames, and a record of how many chunks each run tracked again."""
+    monkeypatch.setattr(vdet, "CHUNK_MIN_FRAMES", min_frames)
+    again, real = [], vdet._track_chunks
+
+    def record(*a, **kw):
+        again.append(real(*a, **kw))
+        return again[-1]
+
+    monkeypatch.setattr(vdet, "_track_chunks", record)
+    return again
+
+
+def test_chunks_at_once_give_the_single_pass_result(tmp_path, monkeypatch):
+    """One person walking: 3 chunks of 30 frames each pick them on their own, join, and the result is the
+    single pass's (the stand-in sees the same blob through any crop)."""
+    again = _chunked(monkeypatch)
+    path = _scene(tmp_path, "walk", [[(20 + 2 * t, 100, PW, PH)] for t in range(90)])
+    one = _run(path)
+    many = _run(path, workers=3)
+    assert again == [(0, 0)]  # 2 chunks beside the first, both joined at their start
+    assert one.detected.all() and many.detected.all()
+    np.testing.assert_array_equal(many.landmarks33, one.landmarks33)
+    assert _run(path, workers=8).num_frames == 90 and again[-1] == (0, 0)  # more workers than chunks: 4
+    with pytest.raises(VideoError, match="workers must be an integer >= 1"):
+        _run(path, workers=0)
+
+
+def test_a_chunk_that_picks_someone_else_is_tracked_again(tmp_path, monkeypatch):
+    """The user's box follows A; a later chunk picks on its own, the nearest (B, feet lower): it does not join,
+    so it is tracked again from A's track, and the result is the single pass's."""
+    again = _chunked(monkeypatch)
+
+    def frame(t):  # A walks right (feet at y = 120); B stands, feet at y = 230
+        return [(20 + 2 * t, 40, PW, PH), (250, 120, PW + 6, 110)]
+
+    path = _scene(tmp_path, "two", [frame(t) for t in range(60)])
+    box = (15, 35, 50, 125)
+    one = _run(path, person_box=box)
+    many = _run(path, person_box=box, workers=2)
+    assert again == [(1, 30)]  # chunks [0, 30), [30, 60): never the same person, the whole chunk again
+    np.testing.assert_array_equal(many.landmarks33, one.landmarks33)
+    np.testing.assert_allclose(_torso_centres(many)[-1], _centre(frame(59)[0]), atol=2.0)
+
+
+def test_a_chunk_that_starts_with_nobody_joins_where_the_tracks_meet(tmp_path, monkeypatch):
+    """The person is out of view across the chunks' boundary: the later chunk cannot join at its start; the
+    frames from it are tracked again from the first chunk's track until both tracks show the person for an
+    overlap (15 frames) in a row, and the chunk's own results are kept from there."""
+    again = _chunked(monkeypatch, min_frames=40)
+    # the pick at frame 0 (every searched frame alike), so chunks [1, 60) and [60, 120), the second from 45
+    gone = range(50, 66)  # in 5 of the overlap's 15 frames: too few to join there
+    path = _scene(tmp_path, "gone", [[] if t in gone else [(20 + 2 * t, 100, PW, PH)] for t in range(120)])
+    one = _run(path)
+    many = _run(path, workers=2)
+    ((chunks_again, frames_again),) = again
+    # tracked again from 60 until 15 frames in a row agree, after the person is back at 66: 21 frames at least
+    assert chunks_again == 1 and 21 <= frames_again < 40, again
+    np.testing.assert_array_equal(many.detected, one.detected)
+    np.testing.assert_array_equal(many.landmarks33[many.detected], one.landmarks33[one.detected])
+
+
+def test_a_failed_chunk_is_tracked_again_with_a_warning(tmp_path, monkeypatch):
+    again = _chunked(monkeypatch)
+    path = _scene(tmp_path, "fail", [[(20 + 2 * t, 100, PW, PH)] for t in range(60)])
+    import threading
+
+    main = threading.main_thread()
+
+    def flaky(img):
+        if threading.current_thread() is not main:
+            raise RuntimeError("worker died")
+        return blob_estimator(img)
+
+    with pytest.warns(RuntimeWarning, match="failed .RuntimeError: worker died.; tracking it in this process"):
+        det = detect_video(path, progress=False, estimator=flaky, workers=2)
+    assert again == [(1, 30)] and det.detected.all()
+
+
 # ---------------------------------------------------------------------------
 # MediaPipe on the demo clip (assets/video/sports2d_demo.mp4, 1768x994, 30 fps).
 # The rooftop person is alone for the first ~35 frames; the walker comes in
@@ -566,3 +646,19 @@ def test_demo_person_box_follows_the_rooftop_person():
     _check_followed(det, max_step=0.15)
     # On the roof all along: feet near y = 460, far above the grass.
     assert np.all(det.person_box[:, 3] < 520)
+
+
+@pytest.mark.slow
+@needs_mediapipe
+def test_demo_detection_in_two_processes(monkeypatch):
+    """The demo in 2 chunks (CHUNK_MIN_FRAMES lowered here; the limit is the parent's), the second in a spawned
+    process with its own MediaPipe: it picks the walker, joins at its start, and its landmarks are those of one
+    pass up to MediaPipe's dependence on the crop (on the 77-s clip of experiments/bench_detect.py: 1 frame of
+    1,597 off by more than 1 px; a pass started 5 frames later, 153)."""
+    again = _chunked(monkeypatch, min_frames=60)
+    one = detect_video(DEMO, progress=False)
+    two = detect_video(DEMO, progress=False, workers=2)
+    assert again == [(0, 0)]
+    np.testing.assert_array_equal(two.detected, one.detected)
+    d = np.linalg.norm(two.kp2d - one.kp2d, axis=-1)[one.detected].max(-1)  # worst landmark per frame, px
+    assert np.median(d) < 1.0 and np.mean(d > 5.0) < 0.1, (np.median(d), np.mean(d > 5.0))

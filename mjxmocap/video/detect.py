@@ -68,7 +68,12 @@ tracker over a whole video:
 4. **Both directions.** Tracking runs forward from the pick to the end and
    backward from the first detection to the start (over at most the
    acquisition window), so frames before the picked one are covered.
-5. **Fill.** :func:`fill_missing` interpolates landmarks and boxes linearly
+5. **In chunks at once** (``workers`` > 1, long clips): the forward pass is
+   cut into chunks tracked by several processes, each picking its person
+   just before its share; a chunk is joined to the previous one only where
+   both follow one person, and otherwise tracked again in sequence until
+   they do (:func:`_track_chunks`).
+6. **Fill.** :func:`fill_missing` interpolates landmarks and boxes linearly
    across frames without a detection and holds the edge values before the
    first and after the last one; their visibility is multiplied by
    ``conf_factor`` (0.5), or set to 0 in gaps longer than ``max_gap_s``
@@ -91,10 +96,12 @@ run is reproducible; detections can be saved with :func:`save_detections`
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import contextlib
 import dataclasses
 import inspect
 import math
+import multiprocessing
 import warnings
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -634,12 +641,13 @@ def _track_frame(
 
 def _track_pass(
     frames: Iterable[tuple[int, np.ndarray]], track: _Track, estimate: Estimator, p: _Params, out: dict, bar
-) -> None:
-    """Track over ``frames`` (in the order given), writing ``out[idx] = (pose, rejected)``."""
+) -> _Track:
+    """Track over ``frames`` (in the order given), writing ``out[idx] = (pose, rejected)``; the last track."""
     for idx, frame in frames:
         track, pose, rejected = _track_frame(track, idx, frame, estimate, p)
         out[idx] = (pose, rejected)
         bar.update(1)
+    return track
 
 
 def _reversed_frames(path: Path, lo: int, hi: int) -> Iterator[tuple[int, np.ndarray]]:
@@ -667,6 +675,109 @@ def _acquire(
                     best = (key, idx, q)
             bar.update(1)
     return None if best is None else (best[1], best[2], last)
+
+
+# ---------------------------------------------------------------------------
+# Chunks in parallel (``workers`` > 1).
+# ---------------------------------------------------------------------------
+# A chunk shorter than this is not worth its own pick: the pick searches the chunk's
+# first ``acquire_seconds`` (about 3 s of model runs at 1080p) and a process starts.
+CHUNK_MIN_FRAMES = 300
+# Each chunk after the first starts this long (s) before its share, tracks it on its
+# own, and is joined to the previous chunk only if both follow one person there.
+CHUNK_OVERLAP_S = 0.5
+
+
+class _NoBar:
+    def update(self, n: int = 1) -> None:
+        pass
+
+
+def _chunk_track(path, lo: int, hi: int, cover: int, p: _Params, window: int, every: int, estimate: Estimator):
+    """Frames [lo, hi) tracked on their own: a pick as the clip's (``_acquire`` over ``window`` frames from
+    ``lo``), then forward to ``hi``, and back to ``cover`` if the pick came after it (a chunk too near the
+    clip's start to pick before its overlap). (out, last track or None)."""
+    found = _acquire(path, lo, hi, window, every, estimate, p, progress=False)
+    if found is None:
+        return {}, None
+    first, pose, _ = found
+    out = {first: (pose, False)}
+    track = _track_pass(iter_frames(path, first + 1, hi), _track_from(first, pose), estimate, p, out, _NoBar())
+    if first > cover:
+        _track_pass(_reversed_frames(path, cover, first), _track_from(first, pose), estimate, p, out, _NoBar())
+    return out, track
+
+
+def _chunk_process(path, lo, hi, cover, p, window, every, model_complexity, min_detection_confidence):
+    """:func:`_chunk_track` with a MediaPipe of its own: what a worker process runs."""
+    with mediapipe_estimator(model_complexity, min_detection_confidence) as estimate:
+        return _chunk_track(path, lo, hi, cover, p, window, every, estimate)
+
+
+def _one_person(a: _Pose | None, b: _Pose | None, p: _Params) -> bool:
+    """Two detections of one frame show one person: torso centres within the gate's one-frame allowance
+    (``max_jump`` sizes); one person seen through two crops is far closer than that."""
+    return (a is not None and b is not None
+            and float(np.linalg.norm(a.centre - b.centre)) <= p.max_jump * max(a.scale, b.scale))  # fmt: skip
+
+
+def _same_person(prev: dict, nxt: dict, frames: range, p: _Params) -> bool:
+    """Do two chunks' tracks follow one person over ``frames``, the overlap? Yes when both detect
+    someone in at least half of its frames, and :func:`_one_person` in every frame both detect."""
+    both = [i for i in frames if prev.get(i, (None,))[0] is not None and nxt.get(i, (None,))[0] is not None]
+    return len(both) >= max(1, len(frames) / 2) and all(_one_person(prev[i][0], nxt[i][0], p) for i in both)
+
+
+def _chunk_bounds(lo: int, hi: int, workers: int) -> list[int]:
+    """Boundaries of the chunks [b0, b1), [b1, b2), ... of [lo, hi): at most ``workers``, each >= CHUNK_MIN_FRAMES."""
+    k = max(1, min(int(workers), (hi - lo) // CHUNK_MIN_FRAMES))
+    return [lo + (hi - lo) * j // k for j in range(k + 1)]
+
+
+def _track_chunks(path, bounds, track, estimate, p, out, bar, window, overlap, spawn) -> tuple[int, int]:
+    """The forward pass over ``bounds``' chunks, the first in this process, the others at once beside it.
+
+    ``spawn(lo, hi, cover)`` starts chunk [lo, hi) on its own (covering frames
+    from ``cover`` on) and returns a future of (out, last track). Each later
+    chunk starts ``window + overlap`` frames early: it picks its person in the
+    first ``window`` frames by the clip's rule and tracks forward over the
+    ``overlap`` frames before its share. It is joined where
+    :func:`_same_person` says it follows there the person the previous chunk
+    ends with. Otherwise (the person out of view there, or someone else
+    picked) it is tracked again here from the previous chunk's last track, as
+    one pass would, until the two tracks show one person (:func:`_one_person`)
+    in ``overlap`` frames in a row; the chunk's own results are kept from there.
+    Returns (chunks not joined at their start, frames tracked again).
+    """
+    futures = [spawn(max(bounds[0], b - overlap - window), e, max(bounds[0], b - overlap))
+               for b, e in zip(bounds[1:-1], bounds[2:], strict=True)]  # fmt: skip
+    track = _track_pass(iter_frames(path, bounds[0], bounds[1]), track, estimate, p, out, bar)
+    chunks_again = frames_again = 0
+    for fut, b, e in zip(futures, bounds[1:-1], bounds[2:], strict=True):
+        try:
+            part, part_track = fut.result()
+        except Exception as err:  # noqa: BLE001 - a failed chunk is tracked again here
+            warnings.warn(f"2D pose: the chunk of frames {b}-{e - 1} failed ({type(err).__name__}: {err}); "
+                          "tracking it in this process", RuntimeWarning, stacklevel=3)  # fmt: skip
+            part, part_track = {}, None
+        join = b
+        if part_track is None or not _same_person(out, part, range(max(bounds[0], b - overlap), b), p):
+            chunks_again += 1
+            agree, join = 0, e
+            for idx, frame in iter_frames(path, b, e):
+                track, pose, rejected = _track_frame(track, idx, frame, estimate, p)
+                out[idx] = (pose, rejected)
+                bar.update(1)
+                frames_again += 1
+                agree = agree + 1 if _one_person(pose, part.get(idx, (None,))[0], p) else 0
+                if agree >= overlap:
+                    join = idx + 1
+                    break
+        if join < e:
+            out.update({i: v for i, v in part.items() if i >= join})
+            track = part_track
+            bar.update(e - join)
+    return chunks_again, frames_again
 
 
 def _validate_box(box, width: int, height: int) -> np.ndarray:
@@ -714,6 +825,7 @@ def detect_video(
     model_complexity: int = 1,
     min_detection_confidence: float = 0.5,
     estimator: Estimator | None = None,
+    workers: int = 1,
 ) -> Detections:
     """2D pose of one person in every frame of a video (see the module docstring for the method).
 
@@ -739,6 +851,19 @@ def detect_video(
       min_detected: fewer detected frames than min(min_detected, frames) is an error.
       model_complexity, min_detection_confidence: MediaPipe's settings.
       estimator: use this :data:`Estimator` instead of MediaPipe.
+      workers: with more than 1, the forward pass is cut into up to this many
+        chunks of at least ``CHUNK_MIN_FRAMES`` frames, tracked at once: the
+        first here, each other in a process of its own with its own MediaPipe
+        (threads sharing ``estimator`` when one is given; it must then be
+        thread-safe). Each chunk after the first picks its person as the
+        clip's pick does (``acquire_seconds``, ``pick``) just before its share,
+        and is joined where it follows the person the previous chunk ends with
+        over ``CHUNK_OVERLAP_S``; where it does not (the person out of view
+        there, or someone else picked), it is tracked again in sequence until
+        the two tracks meet. A kept chunk's landmarks differ from one pass's
+        where MediaPipe's answer depends on its crop, whose history differs
+        (experiments/bench_detect.py: less than one pass started a few
+        frames later differs).
     Returns:
       :class:`Detections`, one row per frame processed.
     Raises:
@@ -761,9 +886,11 @@ def detect_video(
     if model_complexity not in (0, 1, 2):
         raise VideoError(f"model_complexity must be 0, 1 or 2, got {model_complexity!r}")
     box = None if person_box is None else _validate_box(person_box, info.width, info.height)
+    workers = _number("workers", workers, 1, integer=True)
 
     out: dict[int, tuple[_Pose | None, bool]] = {}
     with contextlib.ExitStack() as stack:
+        custom = estimator is not None
         if estimator is None:
             estimator = stack.enter_context(mediapipe_estimator(model_complexity, min_detection_confidence))
         if box is None:
@@ -778,8 +905,29 @@ def detect_video(
             side = float(max(box[2] - box[0], box[3] - box[1]))
             track = _Track(start - 1, _box_centre(box), _box_centre(box), scale=side, size=side, seed_box=box)
             forward_from, last_read = start, start
-        bar = stack.enter_context(tqdm(total=stop - forward_from, desc="2D pose", unit="frame", disable=not progress))
-        _track_pass(iter_frames(path, forward_from, stop), track, estimator, p, out, bar)
+        bounds = _chunk_bounds(forward_from, stop, workers)
+        chunks = len(bounds) - 1
+        desc = "2D pose" if chunks == 1 else f"2D pose ({chunks} chunks at once)"
+        bar = stack.enter_context(tqdm(total=stop - forward_from, desc=desc, unit="frame", disable=not progress))
+        if chunks == 1:
+            _track_pass(iter_frames(path, forward_from, stop), track, estimator, p, out, bar)
+        else:
+            overlap = max(2, int(round(CHUNK_OVERLAP_S * info.fps)))
+            if custom:
+                pool = stack.enter_context(cf.ThreadPoolExecutor(chunks - 1))
+                args = (_chunk_track, window, acquire_every, estimator)
+            else:  # spawn: this process may hold threads (JAX, XLA) that a fork would copy half-way
+                ctx = multiprocessing.get_context("spawn")
+                pool = stack.enter_context(cf.ProcessPoolExecutor(chunks - 1, mp_context=ctx))
+                args = (_chunk_process, window, acquire_every, model_complexity, min_detection_confidence)
+
+            def spawn(lo, hi, cover):
+                return pool.submit(args[0], path, lo, hi, cover, p, *args[1:])
+
+            again, frames_again = _track_chunks(path, bounds, track, estimator, p, out, bar, window, overlap, spawn)
+            if again and progress:
+                tqdm.write(f"2D pose: {again} of {chunks - 1} chunks did not join at their start (the person out "
+                           f"of view there, or someone else picked); {frames_again} frames tracked again")  # fmt: skip
         detected_idx = [i for i, (q, _) in sorted(out.items()) if q is not None]
         if detected_idx and detected_idx[0] > start:
             k = detected_idx[0]
@@ -867,7 +1015,7 @@ def _assemble(out: dict, start: int, end: int, fps: float, width: int, height: i
     )
 
 
-_NOT_CONFIG = ("path", "max_frames", "start_frame", "person_box", "progress", "estimator")
+_NOT_CONFIG = ("path", "max_frames", "start_frame", "person_box", "progress", "estimator", "workers")
 
 
 def default_config() -> ml_collections.ConfigDict:
