@@ -901,14 +901,15 @@ def detect_video(
             out[first] = (seed_pose, False)
             track = _track_from(first, seed_pose)
             forward_from = first + 1
+            back = first - max(start, first - window)  # the backward pass below, known now: a bar that never runs back
         else:
             side = float(max(box[2] - box[0], box[3] - box[1]))
             track = _Track(start - 1, _box_centre(box), _box_centre(box), scale=side, size=side, seed_box=box)
-            forward_from, last_read = start, start
+            forward_from, last_read, back = start, start, 0
         bounds = _chunk_bounds(forward_from, stop, workers)
         chunks = len(bounds) - 1
         desc = "2D pose" if chunks == 1 else f"2D pose ({chunks} chunks at once)"
-        bar = stack.enter_context(tqdm(total=stop - forward_from, desc=desc, unit="frame", disable=not progress))
+        bar = stack.enter_context(tqdm(total=stop - forward_from + back, desc=desc, unit="frame", disable=not progress))
         if chunks == 1:
             _track_pass(iter_frames(path, forward_from, stop), track, estimator, p, out, bar)
         else:
@@ -932,8 +933,9 @@ def detect_video(
         if detected_idx and detected_idx[0] > start:
             k = detected_idx[0]
             lo = max(start, k - window)
-            bar.total += k - lo
-            bar.refresh()
+            if k - lo != back:
+                bar.total += k - lo - back
+                bar.refresh()
             _track_pass(_reversed_frames(path, lo, k), _track_from(k, out[k][0]), estimator, p, out, bar)
     end = max(max(out, default=start), last_read) + 1
     det = _assemble(out, start, end, info.fps, info.width, info.height)
