@@ -103,6 +103,23 @@ def capture_sweep(field: str, label: str, values, modes, seeds, max_frames: int 
     return out
 
 
+def demo_part(res: dict, key: str, runs, module: str, argv, t0: float) -> None:
+    """``res[key] = runs(folder)`` in a temporary folder, with the command and the wall time since ``t0``."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        res[key] = runs(d)
+    res[key]["command"] = f"python -m {module} " + " ".join(sys.argv[1:] if argv is None else argv)
+    res[key]["wall_s"] = time.time() - t0
+
+
+def write_updated(res: dict, out: str) -> None:
+    """Write back a result that ``--demo-only`` added to (its command and machine stay the first run's)."""
+    with open(out, "w") as f:
+        json.dump(res, f, indent=1)
+    print("wrote", out)
+
+
 def write_result(res: dict, out: str, module: str, argv, t0: float, plot) -> None:
     """Add command / machine / weights / wall time to ``res``; write it to ``out`` and ``plot(res, png)``."""
     args = sys.argv[1:] if argv is None else argv

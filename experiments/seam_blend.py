@@ -208,18 +208,11 @@ def main(argv=None) -> int:
         for name, o in res["mean_over_seeds"].items():
             print(f"mean {name}: " + ", ".join(f"{f} {v:.3g}" for f, v in o.items()))
     if demo_seeds:
-        import tempfile
-
-        with tempfile.TemporaryDirectory() as d:
-            res["demo"] = demo_runs(demo_seeds, d)
-            args = sys.argv[1:] if argv is None else argv
-            res["demo"]["command"] = "python -m experiments.seam_blend " + " ".join(args)
+        H.demo_part(res, "demo", lambda d: demo_runs(demo_seeds, d), "experiments.seam_blend", argv, t0)
         for name, o in res["demo"]["mean_over_seeds"].items():
             print(f"demo mean {name}: " + ", ".join(f"{f} {v:.4g}" for f, v in o.items()))
     if a.demo_only:
-        with open(a.out, "w") as f:
-            json.dump(res, f, indent=1)
-        print("wrote", a.out)
+        H.write_updated(res, a.out)
     else:
         H.write_result(res, a.out, "experiments.seam_blend", argv, t0, plot)
     return 0

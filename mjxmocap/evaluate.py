@@ -181,6 +181,12 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
     off, _ = feat.default_offsets(np.asarray(models.spec.shape))
     W, S = models.window, int(cfg.stride)
     rows, t_compile, t_run, frames = [], None, 0.0, 0
+    ease_fn = bodies_fn = None
+    if int(cfg.ease_frames) > 0:  # the output eased across reset jumps (capture.ease), scored as a user gets it
+        from mjxmocap.capture import ease as E
+
+        ease_fn = jax.jit(E.make_ease(models.spec, int(cfg.ease_frames)))
+        bodies_fn = jax.jit(E.make_bodies(models.spec))
     for b0 in range(0, len(clips), batch):
         group = clips[b0 : b0 + batch]
         kp, cf, cams = _batch_inputs(group, W, S, end_padding)
@@ -197,6 +203,15 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
         for i, c in enumerate(group):
             T = len(c["kp2d"])
             o = {k: P.stitch(np.asarray(v[i]), T, S) for k, v in out.items() if k not in P.PER_WINDOW}
+            eased = np.zeros(T, bool)
+            if ease_fn is not None:
+                q, eased = ease_fn(o["qpos"], E.reset_jumps(o["success"].astype(bool), np.ones(T, bool)),
+                                   np.ones(T, bool))  # fmt: skip
+                eased = np.asarray(eased)
+                j, sole = (np.asarray(a) for a in bodies_fn(q))
+                o["qpos"] = np.asarray(q)
+                o["joints"] = np.where(eased[:, None, None], j, o["joints"])
+                o["sole_height"] = np.where(eased[:, None], sole, o["sole_height"])
             cam = jax.tree.map(lambda a, i=i: a[i], cams)
             kin_cam, _ = feat.camera_joints(jnp.asarray(o["x_kin"]), off)
             kin_w = np.asarray(camera_to_world(cam, kin_cam))
@@ -215,6 +230,7 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
             # e_s over the frame pairs the simulation stepped through: without the jumps of reset frames
             e_s_tracked = M.speed_error(jnp.asarray(sim_w), jnp.asarray(c["gt"]), jnp.asarray(ok))[0]
             row["sim"].update(success_clips=float(ok.all()), success_frames=float(ok.mean()),
+                              eased_frames=float(eased.mean()),
                               e_s_tracked_mm=float(e_s_tracked),
                               penetration_mm=float(1000 * np.maximum(-sole, 0).mean()),
                               floating_mm=float(1000 * np.maximum(sole[o["contacts"].any(-1)], 0).mean())
@@ -261,6 +277,8 @@ def main(argv=None) -> int:
                     help="m, mean body distance at which a frame fails and the humanoid is re-initialised")
     ap.add_argument("--no-blend-seams", action="store_true",
                     help="no cross-fade of each window's estimate from the previous window's (config.blend_seams)")
+    ap.add_argument("--ease-resets", type=int, default=P.default_config().ease_frames,
+                    help="frames over which the output is eased across each reset jump (capture.ease; 0 = off)")
     ap.add_argument("--end-padding", default="hold", choices=P.END_PADDING,
                     help="frames past a clip's end: its last frame held, or undetected (pipeline.window_batch)")
     ap.add_argument("--world", default="true", choices=("true", "estimated"),
@@ -291,6 +309,8 @@ def main(argv=None) -> int:
             raise ValueError(f"--hypotheses must be >= 1, got {a.hypotheses}")
         if a.smooth < 0:
             raise ValueError(f"--smooth must be >= 0, got {a.smooth}")
+        if a.ease_resets < 0:
+            raise ValueError(f"--ease-resets must be >= 0 (frames), got {a.ease_resets}")
         if not a.reset_distance > 0:
             raise ValueError(f"--reset-distance must be > 0 (metres), got {a.reset_distance}")
         engine = P.resolve_physics(a.physics)
@@ -325,7 +345,7 @@ def main(argv=None) -> int:
         cfg = P.default_config().copy_and_resolve_references()
         cfg.mode, cfg.num_steps, cfg.physics_steps = mode, a.steps, a.physics_steps
         cfg.hypotheses, cfg.smooth_sigma, cfg.fail_distance = a.hypotheses, a.smooth, a.reset_distance
-        cfg.physics, cfg.blend_seams = engine, not a.no_blend_seams
+        cfg.physics, cfg.blend_seams, cfg.ease_frames = engine, not a.no_blend_seams, a.ease_resets
         results[mode] = evaluate_mode(models, params, clips, cfg, a.batch, a.seed, mesh=mesh, end_padding=a.end_padding)
     print(format_table(results))
     out = a.out or os.path.join(REPO, "experiments", "results", f"capture_eval_{a.dataset}.json")
@@ -338,7 +358,8 @@ def main(argv=None) -> int:
                      else "dataset cameras",  # fmt: skip
            "helper_forces": "none", "physics": engine, "steps": a.steps, "physics_steps": a.physics_steps,
            "hypotheses": a.hypotheses, "smooth_sigma": a.smooth, "reset_distance_m": a.reset_distance,
-           "blend_seams": not a.no_blend_seams, "end_padding": a.end_padding, "modes": results}  # fmt: skip
+           "blend_seams": not a.no_blend_seams, "ease_frames": a.ease_resets, "end_padding": a.end_padding,
+           "modes": results}  # fmt: skip
     os.makedirs(os.path.dirname(out), exist_ok=True)
     with open(out, "w") as f:
         json.dump(doc, f, indent=2)

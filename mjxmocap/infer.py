@@ -14,12 +14,13 @@ field of view), the floor and camera height / pitch from the kinematic
 estimate's feet (``capture.world``; ``--calib-extrinsics`` uses the
 calibration's instead, which must then have z up and the floor at z = 0),
 the compiled physics-guided capture (``capture.pipeline``: one XLA program
-over all windows), resampling back to the video's frame rate, and the
+over all windows), optionally easing each reset jump out (``--ease-resets``,
+``capture.ease``), resampling back to the video's frame rate, and the
 outputs in ``--out``:
 
 - ``motion.npz``: joint rotations (AMASS/SMPL-style ``poses``, ``trans``,
-  ``mocap_framerate``), 3D joints, per-frame success, contacts and
-  ``observed`` (the person detected);
+  ``mocap_framerate``), 3D joints, per-frame success, contacts,
+  ``observed`` (the person detected) and ``eased`` (not simulated);
 - ``motion.bvh``: Blender-ready (Y up, metres; tick "Update Scene FPS");
 - ``qpos.npy``: MuJoCo qpos of the humanoid (``mjxmocap.body.humanoid``);
 - ``overlay.mp4``: the video with the projected physics skeleton and the 2D;
@@ -171,6 +172,8 @@ def run(args, log=print) -> dict:
     if args.reset_distance is not None:
         cfg.fail_distance = args.reset_distance
     cfg.blend_seams = not args.no_blend_seams
+    if args.ease_resets is not None:
+        cfg.ease_frames = args.ease_resets
     W, S = models.window, int(cfg.stride)
     capture_fn = P.make_capture(models, cfg)
     joints_fn = P.make_kinematic_joints(models)
@@ -284,6 +287,19 @@ def run(args, log=print) -> dict:
             f"T = {cfg.num_steps}, s = {cfg.physics_steps}, hypotheses {cfg.hypotheses}, "
             f"physics {P.resolve_physics(cfg.physics)}")
     o, seen30 = P.unsegment({k: np.asarray(v) for k, v in out.items()}, segs, T, S)
+    eased30 = np.zeros(T, bool)
+    if int(cfg.ease_frames) > 0:
+        with stage("ease reset jumps", timings, log):
+            from mjxmocap.capture import ease as E
+
+            jumps = E.reset_jumps(o["success"].astype(bool), seen30)
+            q, eased30 = jax.jit(E.make_ease(models.spec, int(cfg.ease_frames)))(o["qpos"], jumps, seen30)
+            eased30 = np.asarray(eased30)
+            j, _ = jax.jit(E.make_bodies(models.spec))(q)
+            o["qpos"] = np.asarray(q)
+            o["joints"] = np.where(eased30[:, None, None], np.asarray(j), o["joints"])
+            log(f"  {int(jumps.sum())} resets eased over {int(cfg.ease_frames)} frames: "
+                f"{100 * eased30[seen30].mean():.1f} % of the frames are eased, not simulated")  # fmt: skip
 
     with stage("resample to video fps", timings, log):
         spec = models.spec
@@ -303,13 +319,14 @@ def run(args, log=print) -> dict:
         joints = lerp(o["joints"])
         success, contacts = near(o["success"]).astype(bool), near(o["contacts"]).astype(bool)
         seen = near(seen30)
+        eased = near(eased30)
         frames = np.rint(np.asarray(det.frame_time) * info.fps).astype(int)
 
     fps = float(info.fps)
     shape = np.asarray(spec.shape)
     with stage("write motion", timings, log):
         export.write_motion_npz(os.path.join(args.out, "motion.npz"), rotmats, root, joints, shape, fps,
-                                success=success, contacts=contacts, observed=seen)  # fmt: skip
+                                success=success, contacts=contacts, observed=seen, eased=eased)  # fmt: skip
         export.write_bvh(os.path.join(args.out, "motion.bvh"), rotmats, root, shape, fps)
         export.write_qpos(os.path.join(args.out, "qpos.npy"), qpos)
         export.plot_summary(os.path.join(args.out, "plots.png"), joints, fps, contacts, success, shape=shape,
@@ -334,6 +351,7 @@ def run(args, log=print) -> dict:
         "first_frame": int(frames[0]), "last_frame": int(frames[-1]),
         "detected_share": float(np.mean(det.detected)), "whole_body_in_image_share": whole_body,
         "success_rate": float(np.mean(success[seen])),
+        "eased_share": float(np.mean(eased[seen])),
         "observed_share": float(np.mean(seen)), "segments": segments,
         "quality": quality, "camera": {"intrinsics": cam_desc, **cam_info},
         "capture": {**cfg.to_dict(), "physics_engine": P.resolve_physics(cfg.physics), "windows": int(kpw.shape[1]),
@@ -376,6 +394,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--no-blend-seams", action="store_true",
                     help="do not cross-fade each window's estimate from the previous window's over the frames "
                          "they share (the reference then jumps where a window starts)")
+    ap.add_argument("--ease-resets", type=int, default=None, metavar="FRAMES",
+                    help="fade each reset jump out over this many frames after it (capture.ease; the eased "
+                         "frames are then no longer simulated; 0 = the simulated motion as it is; default: the "
+                         "capture config's ease_frames)")
     ap.add_argument("--physics", default="auto", choices=CAPTURE_PHYSICS,
                     help="simulator of the humanoid: auto (MuJoCo C on a CPU, MJX on a GPU), mjx, or mujoco_c "
                          "(CPU only); the same model and policy either way")
@@ -413,6 +435,8 @@ def main(argv=None) -> int:
             raise InputError(f"--hypotheses must be >= 1, got {args.hypotheses}")
         if args.smooth is not None and args.smooth < 0:
             raise InputError(f"--smooth must be >= 0, got {args.smooth}")
+        if args.ease_resets is not None and args.ease_resets < 0:
+            raise InputError(f"--ease-resets must be >= 0 (frames), got {args.ease_resets}")
         if args.reset_distance is not None and not args.reset_distance > 0:
             raise InputError(f"--reset-distance must be > 0 (metres), got {args.reset_distance}")
         if not 0 <= args.physics_steps < args.steps:

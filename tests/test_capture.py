@@ -99,6 +99,99 @@ def test_sole_heights_from_body_poses_match_mujoco_geoms():
     np.testing.assert_allclose(got, want, atol=1e-6)
 
 
+# -- easing the output across reset jumps (capture.ease) -------------------------------
+def _walk_qpos(spec, T=60):
+    """A standing pose walking +x at 1.2 m/s, one hinge turning; its soles on the floor."""
+    from mjxmocap.capture import ease as E
+
+    q = np.tile(np.asarray(spec.model.qpos0, np.float32), (T, 1))
+    q[:, 0] = np.arange(T) * 0.04
+    q[:, 2] = 1.0
+    hinge = np.asarray(spec.hinge_qpos_adr).reshape(-1)
+    q[:, hinge[5]] = np.linspace(0.0, 0.5, T)
+    sole = np.asarray(E.make_bodies(spec)(jnp.asarray(q))[1]).min(-1)
+    q[:, 2] -= sole  # lowest sole at z = 0
+    return q, hinge
+
+
+def test_ease_fades_a_reset_jump_out_and_leaves_the_rest():
+    from mjxmocap.body import humanoid as hu
+    from mjxmocap.body import rotations as rot
+    from mjxmocap.capture import ease as E
+
+    spec = hu.build(hu.default_config())
+    q, hinge = _walk_qpos(spec)
+    T, f, k = len(q), 20, 8
+    sim = q.copy()
+    sim[f:, 1] += 0.2  # the reset jumps 0.2 m sideways ...
+    sim[f:, hinge[5]] += 0.3  # ... a hinge by 0.3 rad ...
+    yaw = rot.axis_angle_to_quat(jnp.asarray([0.0, 0.0, 0.4]))  # ... and the heading by 0.4 rad
+    sim[f:, 3:7] = np.asarray(rot.quat_mul(yaw, jnp.asarray(sim[f:, 3:7])))
+    success, seen = np.arange(T) != f, np.ones(T, bool)
+    jumps = E.reset_jumps(success, seen)
+    ease = jax.jit(E.make_ease(spec, k))
+    out, eased = (np.asarray(a) for a in ease(sim, jumps, seen))
+    np.testing.assert_array_equal(np.where(eased)[0], np.arange(f, f + k))
+    np.testing.assert_array_equal(out[:f], sim[:f])  # before the jump: as simulated
+    np.testing.assert_allclose(out[f + k :], sim[f + k :], atol=1e-6)  # after the fade: as simulated
+    # at the jump the output continues the motion before it; then it moves at most about
+    # 1.875 / k of the jump per frame on top (the quintic's steepest slope), not the jump at once
+    np.testing.assert_allclose(out[f, :2], 2 * sim[f - 1, :2] - sim[f - 2, :2], atol=1e-5)
+    step_y = np.abs(np.diff(out[:, 1]))
+    assert step_y.max() < 1.9 * 0.2 / k + 1e-4 and np.abs(np.diff(sim[:, 1])).max() == pytest.approx(0.2)
+    step_h = np.abs(np.diff(out[:, hinge[5]]))
+    assert step_h.max() < 0.5 / (T - 1) + 1.9 * 0.3 / k + 1e-4
+    quat = out[:, 3:7]
+    np.testing.assert_allclose(np.linalg.norm(quat, axis=-1), 1.0, atol=1e-5)
+    turn = 2 * np.degrees(np.arccos(np.clip(np.abs(np.sum(quat[1:] * quat[:-1], -1)), 0, 1)))
+    assert turn.max() < np.degrees(1.9 * 0.4 / k) + 0.1  # the 23-degree turn spread over the fade
+    # nothing to ease: the input comes back; k = 0: the same
+    o2, e2 = ease(q, E.reset_jumps(np.ones(T, bool), seen), seen)
+    np.testing.assert_array_equal(np.asarray(o2), q)
+    assert not np.asarray(e2).any()
+    o0, e0 = E.make_ease(spec, 0)(sim, jumps, seen)
+    np.testing.assert_array_equal(np.asarray(o0), sim)
+    assert not np.asarray(e0).any()
+    # a jump right after an unobserved frame has no motion to continue: left as it is
+    gap, gsim = seen.copy(), sim.copy()
+    gap[f - 1], gsim[f - 1] = False, sim[f - 2]  # held there, as the capture does
+    out_gap, eased_gap = (np.asarray(a) for a in ease(gsim, E.reset_jumps(success, gap), gap))
+    np.testing.assert_array_equal(out_gap, gsim)
+    assert not eased_gap.any()
+    # frames not observed inside the fade (the capture holds the last pose there) hold the eased
+    # output before them, and the offset ends with them
+    held, gap = sim.copy(), seen.copy()
+    held[f + 2 : f + 5] = held[f + 1]
+    gap[f + 2 : f + 5] = False
+    out_h, eased_h = (np.asarray(a) for a in ease(held, E.reset_jumps(success, gap), gap))
+    np.testing.assert_array_equal(out_h[f + 2 : f + 5], np.broadcast_to(out_h[f + 1], (3, out_h.shape[1])))
+    assert eased_h[f : f + 5].all() and not eased_h[f + 5 :].any()
+    np.testing.assert_array_equal(out_h[f + 5 :], held[f + 5 :])
+    with pytest.raises(ValueError, match="frames"):
+        E.make_ease(spec, -1)
+
+
+def test_ease_pushes_no_foot_into_the_floor():
+    """The humanoid sank 4 cm before the reset put it back on the floor: continuing the sunk
+    motion would put the soles 4 cm under it; they stay on it instead."""
+    from mjxmocap.body import humanoid as hu
+    from mjxmocap.capture import ease as E
+
+    spec = hu.build(hu.default_config())
+    q, _ = _walk_qpos(spec)
+    T, f = len(q), 20
+    sim = q.copy()
+    sim[:f, 2] -= 0.04
+    seen = np.ones(T, bool)
+    out, eased = jax.jit(E.make_ease(spec, 8))(sim, E.reset_jumps(np.arange(T) != f, seen), seen)
+    bodies = jax.jit(E.make_bodies(spec))
+    low_out, low_sim = (np.asarray(bodies(jnp.asarray(a))[1]).min(-1) for a in (out, sim))
+    assert np.asarray(eased).sum() == 8
+    assert low_sim[:f].max() < -0.039 and low_sim[f:].min() > -1e-4
+    assert low_out[f:].min() > -1e-4  # not under the floor where the simulation was on it
+    np.testing.assert_allclose(low_out[:f], low_sim[:f], atol=1e-6)
+
+
 # -- floor and camera from the feet ----------------------------------------------------
 BEFORE_2026_12_18 = dict(smooth_sigma=0.0, roll_weight=0.0, upright_deg=180.0, robust_iters=0, per_foot=False,
                          prior_points=0.0)
@@ -440,7 +533,7 @@ def test_infer_cli_on_the_demo_clip(tmp_path, monkeypatch):
     lost = dataclasses.replace(det, detected=det.detected & ~gone,
                                landmarks33=np.where(gone[:, None, None], np.nan, det.landmarks33))  # fmt: skip
     vdet.save_detections(out / "detections.npz", vdet.fill_missing(lost))
-    assert infer.main(rerun[:-1]) == 0  # with the overlay
+    assert infer.main([*rerun[:-1], "--ease-resets", "4"]) == 0  # with the overlay, the reset jumps eased
     gap = json.loads((out / "summary.json").read_text())
     assert [(g["first_frame"], g["frames"]) for g in gap["segments"]] == [(50, 18), (85, 15)]
     assert gap["capture"]["clips"] == 2 and gap["observed_share"] == pytest.approx(33 / 50)
@@ -448,6 +541,14 @@ def test_infer_cli_on_the_demo_clip(tmp_path, monkeypatch):
     np.testing.assert_array_equal(mg["observed"], ~gone)
     assert not mg["success"][gone].any() and np.all(np.isfinite(mg["joints"]))
     np.testing.assert_array_equal(mg["joints"][18:35], np.broadcast_to(mg["joints"][17], (17, 24, 3)))
+    # eased: the frames within 4 of a reset (success False), and the holds of an eased frame
+    assert gap["capture"]["ease_frames"] == 4 and gap["eased_share"] == pytest.approx(mg["eased"][~gone].mean())
+    resets = np.flatnonzero(~mg["success"] & ~gone)
+    near_reset = np.zeros(len(gone), bool)
+    for r in resets:
+        near_reset[r : r + 4] = True
+    assert not (mg["eased"] & ~gone & ~near_reset).any()
+    assert not (mg["eased"][18:35] != mg["eased"][17]).any()
     assert 0.6 < mg["joints"][:, 0, 2].min() and mg["joints"][:, 0, 2].max() < 1.3  # the pelvis stays near its height
 
 
@@ -467,6 +568,8 @@ def test_infer_cli_errors(tmp_path, capsys):
     assert "--smooth" in capsys.readouterr().err
     assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--reset-distance", "0"]) == 2
     assert "--reset-distance must be > 0" in capsys.readouterr().err
+    assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--ease-resets", "-1"]) == 2
+    assert "--ease-resets must be >= 0" in capsys.readouterr().err
     assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--start-frame", "-5"]) == 2
     assert "--start-frame must be >= 0" in capsys.readouterr().err
     # --out: a file, or a folder that cannot be made, fails before any long stage
@@ -546,6 +649,8 @@ def test_evaluate_cli_errors(capsys):
     assert "--smooth" in capsys.readouterr().err
     assert evaluate.main(["--reset-distance", "-0.1"]) == 2
     assert "--reset-distance must be > 0" in capsys.readouterr().err
+    assert evaluate.main(["--ease-resets", "-2"]) == 2
+    assert "--ease-resets must be >= 0" in capsys.readouterr().err
     assert evaluate.main(["--dataset", "h36m", "--world", "estimated"]) == 2
     assert "--world estimated is for --dataset bank" in capsys.readouterr().err
 

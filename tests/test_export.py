@@ -167,10 +167,13 @@ def test_motion_npz_round_trip(tmp_path, walk):
     np.testing.assert_array_equal(m["success"], success)
     np.testing.assert_array_equal(m["contacts"], contacts)
     assert m["observed"].dtype == bool and m["observed"].all()  # default: every frame
-    seen = np.arange(t) != 2
+    assert m["eased"].dtype == bool and not m["eased"].any()  # default: no frame eased
+    seen, eased = np.arange(t) != 2, np.arange(t) == 4
     m2 = read_motion_npz(write_motion_npz(tmp_path / "m2.npz", walk["rot"], walk["root"], walk["joints"],
-                                          sk.DEFAULT_SHAPE, FPS, success=success, contacts=contacts, observed=seen))
+                                          sk.DEFAULT_SHAPE, FPS, success=success, contacts=contacts, observed=seen,
+                                          eased=eased))  # fmt: skip
     np.testing.assert_array_equal(m2["observed"], seen)
+    np.testing.assert_array_equal(m2["eased"], eased)
     assert m["poses"].shape == (t, 72) and m["trans"].shape == (t, 3)
     assert m["fps"] == m["mocap_framerate"] == FPS
     assert (m["up_axis"], m["units"]) == ("z", "m")

@@ -137,6 +137,10 @@ def default_config() -> ml_collections.ConfigDict:
     # the reference jumps where a window starts, and the humanoid, carried over from the
     # previous window, fails there more often than anywhere else.
     c.blend_seams = True
+    # Frames over which the output is eased across each reset jump after the capture
+    # (``capture.ease``: an offset that fades out; 0 = the simulated motion as it is).
+    # Not part of the compiled capture: infer and evaluate apply it to its output.
+    c.ease_frames = 0
     return c.lock()
 
 

@@ -25,7 +25,9 @@ mjxmocap
   ``parents`` [24]; ``shape`` [5]; ``shape_names`` [5]; ``success`` [T] bool
   (physics tracking held); ``observed`` [T] bool (the person was seen: False on
   the frames between the capture's segments, where the output holds the last
-  pose; absent from files before 2026-12-19, read as all True);
+  pose; absent from files before 2026-12-19, read as all True); ``eased`` [T]
+  bool (the frame was eased across a reset jump, ``capture.ease``, so it is not
+  simulated; absent from files before 2026-12-21, read as all False);
   ``contacts`` [T, 2] bool (left, right foot on the floor), ``contact_names``
   [2]; ``fps``; ``up_axis`` = 'z'; ``units`` = 'm'; ``format_version``.
 
@@ -84,6 +86,7 @@ def write_motion_npz(
     success,
     contacts,
     observed=None,
+    eased=None,
 ) -> Path:
     """Write the motion npz described in the module docstring; returns the path.
 
@@ -96,6 +99,8 @@ def write_motion_npz(
       success: [T] bool, physics tracking held on that frame.
       contacts: [T, 2] bool, (left, right) foot in contact.
       observed: [T] bool, the person was seen (default: every frame).
+      eased: [T] bool, the frame was eased across a reset jump (``capture.ease``), not
+        simulated (default: none).
     """
     rotmats = _checks.rotation_frames("rotmats", rotmats)
     t = rotmats.shape[0]
@@ -106,6 +111,7 @@ def write_motion_npz(
     success = _checks.bool_frames("success", success, (), t)
     contacts = _checks.bool_frames("contacts", contacts, (2,), t)
     observed = np.ones(t, bool) if observed is None else _checks.bool_frames("observed", observed, (), t)
+    eased = np.zeros(t, bool) if eased is None else _checks.bool_frames("eased", eased, (), t)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("wb") as fh:  # a file object: np.savez would append '.npz' to a str path without one
@@ -123,6 +129,7 @@ def write_motion_npz(
             shape_names=np.array(sk.SHAPE_NAMES),
             success=success,
             observed=observed,
+            eased=eased,
             contacts=contacts,
             contact_names=np.array(CONTACT_NAMES),
             fps=np.float64(fps),
@@ -162,8 +169,9 @@ def read_motion_npz(path) -> dict:
         out[k] = tuple(str(s) for s in out[k])
     t = out["rotmats"].shape[0]
     out.setdefault("observed", np.ones(t, bool))  # files before 2026-12-19
+    out.setdefault("eased", np.zeros(t, bool))  # files before 2026-12-21
     for k, tail in (("poses", (72,)), ("trans", (3,)), ("root_trans", (3,)), ("joints", (sk.NUM_JOINTS, 3)),
-                    ("success", ()), ("observed", ()), ("contacts", (2,))):  # fmt: skip
+                    ("success", ()), ("observed", ()), ("eased", ()), ("contacts", (2,))):  # fmt: skip
         if out[k].shape != (t, *tail):
             raise ValueError(f"{path}: {k} has shape {out[k].shape}, expected {(t, *tail)}")
     return out

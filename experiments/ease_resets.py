@@ -1,0 +1,150 @@
+"""Easing the output across reset jumps (``capture.ease``), side by side with the simulated output.
+
+    python -m experiments.ease_resets [--frames 0,4,8,12] [--seeds 0,1] [--modes full]
+        [--out experiments/results/ease_resets.json]
+
+Where tracking fails the capture resets the humanoid onto the estimate: a
+jump of up to ``config.fail_distance`` in one frame. ``config.ease_frames``
+= k > 0 fades that jump out over k frames after it (an offset from the
+motion's continuation; ``capture.ease``). This runs ``mjxmocap.evaluate``'s
+bank evaluation (held-out flat-floor clips, 300 frames, true camera, shipped
+weights, the CPU's default engine) for every k, seed and mode, in one
+process, and reports the table: pose errors, e_s (all frame pairs, and over
+the pairs the simulation stepped through), sigma_s, jitter, foot sliding,
+penetration and floating (from the eased soles), and the share of frames
+the easing changed. k = 0 is the capture as it is.
+
+``--demo`` also captures the bundled demo clip (no ground truth;
+``mjxmocap.infer`` with its calibration, as ``make demo``, the 2D detected
+once) with every k, and records its ``summary.json`` quality figures and the
+pelvis's fastest frame-to-frame speed under "demo"; ``--demo-only`` adds
+just that to an existing ``--out`` JSON.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("XLA_FLAGS", "--xla_cpu_enable_concurrency_optimized_scheduler=false")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from experiments import _heldout as H  # noqa: E402
+from mjxmocap.capture import pipeline as P  # noqa: E402
+
+FIGS = ("mpjpe_mm", "pa_mpjpe_mm", "e_s_mm", "e_s_tracked_mm", "sigma_s_mm", "jitter_m_s3", "foot_sliding_mm",
+        "penetration_mm", "floating_mm", "success_frames", "eased_frames")  # fmt: skip
+
+
+def run(frames, seeds, modes, max_frames: int = 300, batch: int = 16) -> dict:
+    out = H.capture_sweep("ease_frames", "ease_frames", frames, modes, seeds, max_frames, batch, conv=int)
+    out["mean_over_seeds"] = {}
+    for mode in modes:
+        for k in frames:
+            rs = [r for r in out["runs"].values() if r["mode"] == mode and r["ease_frames"] == k]
+            out["mean_over_seeds"][f"{mode}/ease_frames={k}"] = {
+                f: float(np.mean([r["overall"]["sim"][f] for r in rs])) for f in FIGS
+            }
+    return out
+
+
+DEMO_VIDEO = os.path.join(P.REPO, "assets", "video", "sports2d_demo.mp4")
+DEMO_CALIB = os.path.join(P.REPO, "assets", "video", "sports2d_demo_calib.toml")
+DEMO_FIGS = ("foot_sliding_mm", "foot_sliding_tracked_mm", "floating_mm", "penetration_mean_mm",
+             "penetration_max_mm", "jitter_m_s3")  # fmt: skip
+
+
+def demo_runs(frames, out_dir: str) -> dict:
+    """``make demo``'s capture (in ``out_dir``) eased over every k of ``frames`` (the 2D detected once)."""
+    import json
+
+    from mjxmocap import infer
+    from mjxmocap.export.motion_npz import read_motion_npz
+
+    base = ["--video", DEMO_VIDEO, "--calib", DEMO_CALIB, "--out", out_dir, "--no-render", "--no-overlay", "--quiet"]
+    runs = {}
+    for i, k in enumerate(frames):
+        if infer.main([*base, *(["--reuse-detections"] if i else []), "--ease-resets", str(k)]) != 0:
+            raise RuntimeError(f"mjxmocap.infer with --ease-resets {k} failed")
+        with open(os.path.join(out_dir, "summary.json")) as f:
+            q = json.load(f)
+        m = read_motion_npz(os.path.join(out_dir, "motion.npz"))
+        pelvis = np.linalg.norm(np.diff(m["joints"][:, 0], axis=0), axis=-1) * m["fps"]
+        runs[f"ease_frames={k}"] = {"ease_frames": k, "success_share": q["success_rate"],
+                                    "eased_share": q["eased_share"], "pelvis_peak_speed_m_s": float(pelvis.max()),
+                                    **{f: q["quality"][f] for f in DEMO_FIGS}}  # fmt: skip
+    return {"runs": runs, "frames": q["frames"]}
+
+
+def _plot(res: dict, png: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = res["mean_over_seeds"]
+    ks = sorted({int(n.split("=")[-1]) for n in rows})
+    modes = sorted({n.split("/")[0] for n in rows})
+    figs = ("e_s_mm", "jitter_m_s3", "foot_sliding_mm", "penetration_mm", "mpjpe_mm", "pa_mpjpe_mm")
+    fig, axes = plt.subplots(1, len(figs), figsize=(3.2 * len(figs), 3.0))
+    for ax, f in zip(axes, figs, strict=True):
+        for m in modes:
+            ax.plot(ks, [rows[f"{m}/ease_frames={k}"][f] for k in ks], "o-", label=m)
+        ax.set_title(f.replace("_", " "), fontsize=9)
+        ax.set_xlabel("ease frames (0 = simulated as is)", fontsize=8)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"easing the reset jumps, held-out clips, means over seeds {res['seeds']}", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(png, dpi=90)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--frames", default="0,4,8,12", help="ease_frames values (0 = the capture as it is)")
+    ap.add_argument("--modes", default="full", help="capture modes to evaluate")
+    ap.add_argument("--seeds", default="0,1", help="seeds (observations and key), each with every value")
+    ap.add_argument("--max-frames", type=int, default=300)
+    ap.add_argument("--demo", action="store_true", help="also capture the demo clip with every value")
+    ap.add_argument("--demo-only", action="store_true", help="only the demo runs, added to an existing --out JSON")
+    ap.add_argument("--out", default="experiments/results/ease_resets.json")
+    a = ap.parse_args(argv)
+    if a.demo_only and not os.path.exists(a.out):
+        print("error: --demo-only needs an existing --out JSON", file=sys.stderr)
+        return 2
+    try:
+        modes, seeds = H.modes_and_seeds(a.modes, a.seeds)
+        frames = H.parse_list(a.frames, int)
+        if not frames or min(frames) < 0:
+            raise ValueError("--frames: values >= 0")
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    t0 = time.time()
+    if a.demo_only:
+        import json
+
+        with open(a.out) as f:
+            res = json.load(f)
+    else:
+        res = run(frames, seeds, modes, a.max_frames)
+        res["seeds"] = seeds
+        for name, o in res["mean_over_seeds"].items():
+            print(f"mean {name}: " + ", ".join(f"{f} {v:.4g}" for f, v in o.items()))
+    if a.demo or a.demo_only:
+        H.demo_part(res, "demo", lambda d: demo_runs(frames, d), "experiments.ease_resets", argv, t0)
+        for name, o in res["demo"]["runs"].items():
+            print(f"demo {name}: " + ", ".join(f"{f} {v:.4g}" for f, v in o.items()))
+    if a.demo_only:
+        H.write_updated(res, a.out)
+    else:
+        H.write_result(res, a.out, "experiments.ease_resets", argv, t0, _plot)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
