@@ -79,7 +79,9 @@ def capture_sweep(field: str, label: str, values, modes, seeds, max_frames: int 
     "clips", "frames"}. ``conv`` turns a value into the field's type;
     ``per_frame``: each clip row also holds its stitched per-frame arrays
     (``evaluate_mode``), for the caller to reduce and drop. ``argument``:
-    ``field`` is a keyword argument of ``evaluate_mode``, not a config field.
+    ``field`` is a keyword argument of ``evaluate_mode``, not a config field. A tuple
+    ``field`` sets several config fields: each value is then a tuple of their values
+    (``conv`` unused).
     """
     from mjxmocap import evaluate as capeval
 
@@ -93,13 +95,16 @@ def capture_sweep(field: str, label: str, values, modes, seeds, max_frames: int 
                 cfg = P.default_config().copy_and_resolve_references()
                 cfg.mode = mode
                 kw = {field: conv(v)} if argument else {}
-                if not argument:
+                if not argument and isinstance(field, tuple):  # several fields: v holds one value each
+                    for f, x in zip(field, v, strict=True):
+                        cfg[f] = x
+                elif not argument:
                     cfg[field] = conv(v)
                 t = time.time()
                 r = capeval.evaluate_mode(models, params, clips, cfg, batch, seed, per_frame=per_frame, **kw)
                 out["runs"][f"seed={seed}/{mode}/{label}={v}"] = {
-                    "seed": seed, "mode": mode, label: conv(v), "overall": r["overall"], "clips": r["clips"],
-                    "wall_s": time.time() - t}  # fmt: skip
+                    "seed": seed, "mode": mode, label: v if isinstance(field, tuple) else conv(v),
+                    "overall": r["overall"], "clips": r["clips"], "wall_s": time.time() - t}  # fmt: skip
     return out
 
 

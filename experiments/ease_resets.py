@@ -40,13 +40,23 @@ FIGS = ("mpjpe_mm", "pa_mpjpe_mm", "e_s_mm", "e_s_tracked_mm", "sigma_s_mm", "ji
         "penetration_mm", "floating_mm", "success_frames", "eased_frames")  # fmt: skip
 
 
-def run(frames, seeds, modes, max_frames: int = 300, batch: int = 16) -> dict:
-    out = H.capture_sweep("ease_frames", "ease_frames", frames, modes, seeds, max_frames, batch, conv=int)
+def settings(frames, sides) -> list[tuple[int, str]]:
+    """(ease_frames, ease_side) pairs: k = 0 once (nothing is eased), every other k on every side."""
+    return [(k, s) for k in frames for s in ((sides[0],) if k == 0 else sides)]
+
+
+def name(k: int, side: str) -> str:
+    return "ease_frames=0" if k == 0 else f"ease_frames={k}/{side}"
+
+
+def run(frames, sides, seeds, modes, max_frames: int = 300, batch: int = 16) -> dict:
+    pairs = settings(frames, sides)
+    out = H.capture_sweep(("ease_frames", "ease_side"), "ease", pairs, modes, seeds, max_frames, batch)
     out["mean_over_seeds"] = {}
     for mode in modes:
-        for k in frames:
-            rs = [r for r in out["runs"].values() if r["mode"] == mode and r["ease_frames"] == k]
-            out["mean_over_seeds"][f"{mode}/ease_frames={k}"] = {
+        for k, side in pairs:
+            rs = [r for r in out["runs"].values() if r["mode"] == mode and tuple(r["ease"]) == (k, side)]
+            out["mean_over_seeds"][f"{mode}/{name(k, side)}"] = {
                 f: float(np.mean([r["overall"]["sim"][f] for r in rs])) for f in FIGS
             }
     return out
@@ -58,8 +68,8 @@ DEMO_FIGS = ("foot_sliding_mm", "foot_sliding_tracked_mm", "floating_mm", "penet
              "penetration_max_mm", "jitter_m_s3")  # fmt: skip
 
 
-def demo_runs(frames, out_dir: str) -> dict:
-    """``make demo``'s capture (in ``out_dir``) eased over every k of ``frames`` (the 2D detected once)."""
+def demo_runs(frames, sides, out_dir: str) -> dict:
+    """``make demo``'s capture (in ``out_dir``) eased for every (k, side) (the 2D detected once)."""
     import json
 
     from mjxmocap import infer
@@ -67,14 +77,15 @@ def demo_runs(frames, out_dir: str) -> dict:
 
     base = ["--video", DEMO_VIDEO, "--calib", DEMO_CALIB, "--out", out_dir, "--no-render", "--no-overlay", "--quiet"]
     runs = {}
-    for i, k in enumerate(frames):
-        if infer.main([*base, *(["--reuse-detections"] if i else []), "--ease-resets", str(k)]) != 0:
-            raise RuntimeError(f"mjxmocap.infer with --ease-resets {k} failed")
+    for i, (k, side) in enumerate(settings(frames, sides)):
+        ease = ["--ease-resets", str(k), "--ease-side", side]
+        if infer.main([*base, *(["--reuse-detections"] if i else []), *ease]) != 0:
+            raise RuntimeError(f"mjxmocap.infer with {' '.join(ease)} failed")
         with open(os.path.join(out_dir, "summary.json")) as f:
             q = json.load(f)
         m = read_motion_npz(os.path.join(out_dir, "motion.npz"))
         pelvis = np.linalg.norm(np.diff(m["joints"][:, 0], axis=0), axis=-1) * m["fps"]
-        runs[f"ease_frames={k}"] = {"ease_frames": k, "success_share": q["success_rate"],
+        runs[name(k, side)] = {"ease_frames": k, "ease_side": side, "success_share": q["success_rate"],
                                     "eased_share": q["eased_share"], "pelvis_peak_speed_m_s": float(pelvis.max()),
                                     **{f: q["quality"][f] for f in DEMO_FIGS}}  # fmt: skip
     return {"runs": runs, "frames": q["frames"]}
@@ -87,13 +98,14 @@ def _plot(res: dict, png: str) -> None:
     import matplotlib.pyplot as plt
 
     rows = res["mean_over_seeds"]
-    ks = sorted({int(n.split("=")[-1]) for n in rows})
+    ks, sides = res["frames"], res["sides"]
     modes = sorted({n.split("/")[0] for n in rows})
     figs = ("e_s_mm", "jitter_m_s3", "foot_sliding_mm", "penetration_mm", "mpjpe_mm", "pa_mpjpe_mm")
     fig, axes = plt.subplots(1, len(figs), figsize=(3.2 * len(figs), 3.0))
     for ax, f in zip(axes, figs, strict=True):
         for m in modes:
-            ax.plot(ks, [rows[f"{m}/ease_frames={k}"][f] for k in ks], "o-", label=m)
+            for side in sides:
+                ax.plot(ks, [rows[f"{m}/{name(k, side)}"][f] for k in ks], "o-", label=f"{m}, {side}")
         ax.set_title(f.replace("_", " "), fontsize=9)
         ax.set_xlabel("ease frames (0 = simulated as is)", fontsize=8)
     axes[0].legend(fontsize=8)
@@ -106,6 +118,7 @@ def _plot(res: dict, png: str) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", default="0,4,8,12", help="ease_frames values (0 = the capture as it is)")
+    ap.add_argument("--sides", default="after", help="ease_side values (after, before) for every k > 0")
     ap.add_argument("--modes", default="full", help="capture modes to evaluate")
     ap.add_argument("--seeds", default="0,1", help="seeds (observations and key), each with every value")
     ap.add_argument("--max-frames", type=int, default=300)
@@ -118,9 +131,11 @@ def main(argv=None) -> int:
         return 2
     try:
         modes, seeds = H.modes_and_seeds(a.modes, a.seeds)
-        frames = H.parse_list(a.frames, int)
+        frames, sides = H.parse_list(a.frames, int), H.parse_list(a.sides)
         if not frames or min(frames) < 0:
             raise ValueError("--frames: values >= 0")
+        if not sides or any(x not in ("after", "before") for x in sides):
+            raise ValueError("--sides: after, before")
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -131,20 +146,18 @@ def main(argv=None) -> int:
         with open(a.out) as f:
             res = json.load(f)
     else:
-        res = run(frames, seeds, modes, a.max_frames)
-        res["seeds"] = seeds
-        for name, o in res["mean_over_seeds"].items():
-            print(f"mean {name}: " + ", ".join(f"{f} {v:.4g}" for f, v in o.items()))
+        res = run(frames, sides, seeds, modes, a.max_frames)
+        res.update(seeds=seeds, frames=frames, sides=sides)
+        for key, o in res["mean_over_seeds"].items():
+            print(f"mean {key}: " + ", ".join(f"{f} {v:.4g}" for f, v in o.items()))
+        H.write_result(res, a.out, "experiments.ease_resets", argv, t0, _plot)  # kept if the demo part fails
     if a.demo or a.demo_only:
-        H.demo_part(res, "demo", lambda d: demo_runs(frames, d), "experiments.ease_resets", argv, t0)
-        for name, o in res["demo"]["runs"].items():
-            print(f"demo {name}: " + ", ".join(f"{f} {v:.4g}" for f, v in o.items()))
-    if a.demo_only:
+        H.demo_part(res, "demo", lambda d: demo_runs(frames, sides, d), "experiments.ease_resets", argv, t0)
+        for key, o in res["demo"]["runs"].items():
+            print(f"demo {key}: " + ", ".join(f"{f} {v:.4g}" if isinstance(v, float) else f"{f} {v}"
+                                              for f, v in o.items()))  # fmt: skip
         H.write_updated(res, a.out)
-    else:
-        H.write_result(res, a.out, "experiments.ease_resets", argv, t0, _plot)
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())

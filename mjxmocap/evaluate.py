@@ -185,7 +185,7 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
     if int(cfg.ease_frames) > 0:  # the output eased across reset jumps (capture.ease), scored as a user gets it
         from mjxmocap.capture import ease as E
 
-        ease_fn = jax.jit(E.make_ease(models.spec, int(cfg.ease_frames)))
+        ease_fn = jax.jit(E.make_ease(models.spec, int(cfg.ease_frames), str(cfg.ease_side)))
         bodies_fn = jax.jit(E.make_bodies(models.spec))
     for b0 in range(0, len(clips), batch):
         group = clips[b0 : b0 + batch]
@@ -279,6 +279,8 @@ def main(argv=None) -> int:
                     help="no cross-fade of each window's estimate from the previous window's (config.blend_seams)")
     ap.add_argument("--ease-resets", type=int, default=P.default_config().ease_frames,
                     help="frames over which the output is eased across each reset jump (capture.ease; 0 = off)")
+    ap.add_argument("--ease-side", default=P.default_config().ease_side, choices=("after", "before"),
+                    help="with --ease-resets: the frames before each jump carry the fading offset, or those after")
     ap.add_argument("--end-padding", default="hold", choices=P.END_PADDING,
                     help="frames past a clip's end: its last frame held, or undetected (pipeline.window_batch)")
     ap.add_argument("--world", default="true", choices=("true", "estimated"),
@@ -346,6 +348,7 @@ def main(argv=None) -> int:
         cfg.mode, cfg.num_steps, cfg.physics_steps = mode, a.steps, a.physics_steps
         cfg.hypotheses, cfg.smooth_sigma, cfg.fail_distance = a.hypotheses, a.smooth, a.reset_distance
         cfg.physics, cfg.blend_seams, cfg.ease_frames = engine, not a.no_blend_seams, a.ease_resets
+        cfg.ease_side = a.ease_side
         results[mode] = evaluate_mode(models, params, clips, cfg, a.batch, a.seed, mesh=mesh, end_padding=a.end_padding)
     print(format_table(results))
     out = a.out or os.path.join(REPO, "experiments", "results", f"capture_eval_{a.dataset}.json")
@@ -358,7 +361,8 @@ def main(argv=None) -> int:
                      else "dataset cameras",  # fmt: skip
            "helper_forces": "none", "physics": engine, "steps": a.steps, "physics_steps": a.physics_steps,
            "hypotheses": a.hypotheses, "smooth_sigma": a.smooth, "reset_distance_m": a.reset_distance,
-           "blend_seams": not a.no_blend_seams, "ease_frames": a.ease_resets, "end_padding": a.end_padding,
+           "blend_seams": not a.no_blend_seams, "ease_frames": a.ease_resets, "ease_side": a.ease_side,
+           "end_padding": a.end_padding,
            "modes": results}  # fmt: skip
     os.makedirs(os.path.dirname(out), exist_ok=True)
     with open(out, "w") as f:

@@ -174,6 +174,8 @@ def run(args, log=print) -> dict:
     cfg.blend_seams = not args.no_blend_seams
     if args.ease_resets is not None:
         cfg.ease_frames = args.ease_resets
+    if args.ease_side is not None:
+        cfg.ease_side = args.ease_side
     W, S = models.window, int(cfg.stride)
     capture_fn = P.make_capture(models, cfg)
     joints_fn = P.make_kinematic_joints(models)
@@ -293,12 +295,13 @@ def run(args, log=print) -> dict:
             from mjxmocap.capture import ease as E
 
             jumps = E.reset_jumps(o["success"].astype(bool), seen30)
-            q, eased30 = jax.jit(E.make_ease(models.spec, int(cfg.ease_frames)))(o["qpos"], jumps, seen30)
+            ease_fn = E.make_ease(models.spec, int(cfg.ease_frames), str(cfg.ease_side))
+            q, eased30 = jax.jit(ease_fn)(o["qpos"], jumps, seen30)
             eased30 = np.asarray(eased30)
             j, _ = jax.jit(E.make_bodies(models.spec))(q)
             o["qpos"] = np.asarray(q)
             o["joints"] = np.where(eased30[:, None, None], np.asarray(j), o["joints"])
-            log(f"  {int(jumps.sum())} resets eased over {int(cfg.ease_frames)} frames: "
+            log(f"  {int(jumps.sum())} resets eased over {int(cfg.ease_frames)} frames {cfg.ease_side} each: "
                 f"{100 * eased30[seen30].mean():.1f} % of the frames are eased, not simulated")  # fmt: skip
 
     with stage("resample to video fps", timings, log):
@@ -398,6 +401,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="fade each reset jump out over this many frames after it (capture.ease; the eased "
                          "frames are then no longer simulated; 0 = the simulated motion as it is; default: the "
                          "capture config's ease_frames)")
+    ap.add_argument("--ease-side", default=None, choices=("after", "before"),
+                    help="with --ease-resets: the frames before each jump carry the fading offset, led into "
+                         "the reset, or those after it (default: the capture config's ease_side, before)")
     ap.add_argument("--physics", default="auto", choices=CAPTURE_PHYSICS,
                     help="simulator of the humanoid: auto (MuJoCo C on a CPU, MJX on a GPU), mjx, or mujoco_c "
                          "(CPU only); the same model and policy either way")

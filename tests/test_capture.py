@@ -129,7 +129,7 @@ def test_ease_fades_a_reset_jump_out_and_leaves_the_rest():
     sim[f:, 3:7] = np.asarray(rot.quat_mul(yaw, jnp.asarray(sim[f:, 3:7])))
     success, seen = np.arange(T) != f, np.ones(T, bool)
     jumps = E.reset_jumps(success, seen)
-    ease = jax.jit(E.make_ease(spec, k))
+    ease = jax.jit(E.make_ease(spec, k, "after"))
     out, eased = (np.asarray(a) for a in ease(sim, jumps, seen))
     np.testing.assert_array_equal(np.where(eased)[0], np.arange(f, f + k))
     np.testing.assert_array_equal(out[:f], sim[:f])  # before the jump: as simulated
@@ -149,7 +149,7 @@ def test_ease_fades_a_reset_jump_out_and_leaves_the_rest():
     o2, e2 = ease(q, E.reset_jumps(np.ones(T, bool), seen), seen)
     np.testing.assert_array_equal(np.asarray(o2), q)
     assert not np.asarray(e2).any()
-    o0, e0 = E.make_ease(spec, 0)(sim, jumps, seen)
+    o0, e0 = E.make_ease(spec, 0, "after")(sim, jumps, seen)
     np.testing.assert_array_equal(np.asarray(o0), sim)
     assert not np.asarray(e0).any()
     # a jump right after an unobserved frame has no motion to continue: left as it is
@@ -167,8 +167,18 @@ def test_ease_fades_a_reset_jump_out_and_leaves_the_rest():
     np.testing.assert_array_equal(out_h[f + 2 : f + 5], np.broadcast_to(out_h[f + 1], (3, out_h.shape[1])))
     assert eased_h[f : f + 5].all() and not eased_h[f + 5 :].any()
     np.testing.assert_array_equal(out_h[f + 5 :], held[f + 5 :])
+    # side "before": the k frames before the jump lead into the frame after the reset, which
+    # stays as simulated with everything after it
+    out_b, eased_b = (np.asarray(a) for a in jax.jit(E.make_ease(spec, k, "before"))(sim, jumps, seen))
+    np.testing.assert_array_equal(np.where(eased_b)[0], np.arange(f - k, f))
+    np.testing.assert_array_equal(out_b[f:], sim[f:])
+    np.testing.assert_allclose(out_b[: f - k], sim[: f - k], atol=1e-6)
+    np.testing.assert_allclose(out_b[f - 1, :2], 2 * sim[f, :2] - sim[f + 1, :2], atol=1e-5)
+    assert np.abs(np.diff(out_b[:, 1])).max() < 1.9 * 0.2 / k + 1e-4
     with pytest.raises(ValueError, match="frames"):
         E.make_ease(spec, -1)
+    with pytest.raises(ValueError, match="side"):
+        E.make_ease(spec, 4, "middle")
 
 
 def test_ease_pushes_no_foot_into_the_floor():
@@ -183,13 +193,20 @@ def test_ease_pushes_no_foot_into_the_floor():
     sim = q.copy()
     sim[:f, 2] -= 0.04
     seen = np.ones(T, bool)
-    out, eased = jax.jit(E.make_ease(spec, 8))(sim, E.reset_jumps(np.arange(T) != f, seen), seen)
+    out, eased = jax.jit(E.make_ease(spec, 8, "after"))(sim, E.reset_jumps(np.arange(T) != f, seen), seen)
     bodies = jax.jit(E.make_bodies(spec))
     low_out, low_sim = (np.asarray(bodies(jnp.asarray(a))[1]).min(-1) for a in (out, sim))
     assert np.asarray(eased).sum() == 8
     assert low_sim[:f].max() < -0.039 and low_sim[f:].min() > -1e-4
     assert low_out[f:].min() > -1e-4  # not under the floor where the simulation was on it
     np.testing.assert_allclose(low_out[:f], low_sim[:f], atol=1e-6)
+    # side "before": the frames before a reset onto a sunk pose are led down to it, but not
+    # through the floor they stood on
+    sunk = q.copy()
+    sunk[f:, 2] -= 0.04
+    out_b, eased_b = jax.jit(E.make_ease(spec, 8, "before"))(sunk, E.reset_jumps(np.arange(T) != f, seen), seen)
+    low_b = np.asarray(bodies(jnp.asarray(out_b))[1]).min(-1)
+    assert np.asarray(eased_b).sum() == 8 and low_b[:f].min() > -1e-4
 
 
 # -- floor and camera from the feet ----------------------------------------------------
@@ -541,14 +558,14 @@ def test_infer_cli_on_the_demo_clip(tmp_path, monkeypatch):
     np.testing.assert_array_equal(mg["observed"], ~gone)
     assert not mg["success"][gone].any() and np.all(np.isfinite(mg["joints"]))
     np.testing.assert_array_equal(mg["joints"][18:35], np.broadcast_to(mg["joints"][17], (17, 24, 3)))
-    # eased: the frames within 4 of a reset (success False), and the holds of an eased frame
-    assert gap["capture"]["ease_frames"] == 4 and gap["eased_share"] == pytest.approx(mg["eased"][~gone].mean())
+    # eased (default side "before"): only the 4 frames before a reset (success False); none held
+    assert gap["capture"]["ease_frames"] == 4 and gap["capture"]["ease_side"] == "before"
+    assert gap["eased_share"] == pytest.approx(mg["eased"][~gone].mean())
     resets = np.flatnonzero(~mg["success"] & ~gone)
     near_reset = np.zeros(len(gone), bool)
     for r in resets:
-        near_reset[r : r + 4] = True
-    assert not (mg["eased"] & ~gone & ~near_reset).any()
-    assert not (mg["eased"][18:35] != mg["eased"][17]).any()
+        near_reset[max(r - 4, 0) : r] = True
+    assert not (mg["eased"] & ~near_reset).any() and not mg["eased"][gone].any()
     assert 0.6 < mg["joints"][:, 0, 2].min() and mg["joints"][:, 0, 2].max() < 1.3  # the pelvis stays near its height
 
 

@@ -4,24 +4,28 @@ Where tracking fails the capture puts the humanoid back onto the estimate
 (``capture.track``, ``config.fail_distance``): the simulated motion jumps
 there, by up to the reset distance, in one frame. An animator sees a pop.
 This step removes the pop the way game engines blend animations
-(inertialization): at a reset frame f the output continues the motion of the
-frames before it (constant velocity from f - 2, f - 1), and the difference
-between that and the simulated pose (root position, root rotation, hinge
-angles) is carried as an offset that fades out over ``frames`` frames with a
-quintic (zero slope at both ends). The frames before f are left as they were;
-a later reset inside the fade starts a new offset from the eased output.
+(inertialization), after the capture. With ``side = "after"``, at a reset
+frame f the output continues the motion of the frames before it (constant
+velocity from f - 2, f - 1), and the difference between that and the
+simulated pose (root position, root rotation, hinge angles) is carried as an
+offset that fades out over ``frames`` frames with a quintic (zero slope at
+both ends); the frames before f stay as they were. With ``side = "before"``
+(the default) the same runs backwards in time: the ``frames`` frames before
+f are led into the reset frame, which stays simulated with everything after
+it. A later jump inside a fade starts a new offset from the eased output.
 A frame's lowest sole is kept no lower than the simulation's (or the floor,
 if the simulation's was above it): the offset never pushes a foot into the
-floor. Contacts and success flags are the simulation's. A frame where the
-person was not observed holds the output before it, as the capture holds the
-last pose there.
+floor. Contacts and success flags are the simulation's. With "after", a
+frame where the person was not observed holds the output before it, as the
+capture holds the last pose there; with "before" no offset reaches such a
+frame.
 
 The eased frames are no longer simulated, so ``qpos.npy`` is a kinematic
 replay there; ``motion.npz`` marks them (``eased``). ``frames = 0`` gives
 the simulated motion unchanged. Measured side by side on the held-out clips:
 experiments/ease_resets.py, experiments/results/ease_resets.json.
 
-    ease = jax.jit(make_ease(spec, frames=8))
+    ease = jax.jit(make_ease(spec, frames=4, side="before"))
     qpos, eased = ease(qpos, jumps, observed)      # [T, nq], [T] bool
 """
 
@@ -72,15 +76,24 @@ def make_bodies(spec: hu.HumanoidSpec):
     return bodies
 
 
-def make_ease(spec: hu.HumanoidSpec, frames: int):
+SIDES = ("after", "before")
+
+
+def make_ease(spec: hu.HumanoidSpec, frames: int, side: str = "before"):
     """``ease(qpos [T, nq], jumps [T] bool, observed [T] bool) -> (qpos [T, nq], eased [T] bool)``; pure.
 
     ``frames``: how many frames an offset takes to fade (0: the input comes back unchanged).
     ``jumps``: where to ease (``reset_jumps``); a jump needs the two frames before it observed.
+    ``side``: "before" (the default), the frames before a jump carry the offset: backwards
+    in time, they are led into the reset frame, which stays simulated with all after it;
+    "after", the frames after it do, and the frames before stay simulated.
     """
     frames = int(frames)
     if frames < 0:
         raise ValueError(f"frames must be >= 0, got {frames}")
+    if side not in SIDES:
+        raise ValueError(f"side must be one of {SIDES}, got {side!r}")
+    before = side == "before"
     hinge = jnp.asarray(np.asarray(spec.hinge_qpos_adr).reshape(-1))
 
     def split(q):
@@ -118,10 +131,12 @@ def make_ease(spec: hu.HumanoidSpec, frames: int):
             qo = rot.quat_mul(rot.axis_angle_to_quat(-w * dq), qt)
             qo = qo / jnp.linalg.norm(qo)
             qo = qo * jnp.where(jnp.sum(qo * q1) < 0, -1.0, 1.0)  # the hemisphere of the frame before
-            # an unobserved frame holds the pose before it (the capture holds the last pose there),
-            # eased if that one was
-            po, qo, ao = (jnp.where(seen, a_, b_) for a_, b_ in ((po, p1), (qo, q1), (ao, a1)))
-            e = jnp.where(seen, w > 0, e1)
+            # after: an unobserved frame holds the pose before it (the capture holds the last pose
+            # there), eased if that one was; before: it is left as it is (its source comes later in
+            # this scan, and no offset reaches it across the unobserved frames)
+            hold = seen | before
+            po, qo, ao = (jnp.where(hold, a_, b_) for a_, b_ in ((po, p1), (qo, q1), (ao, a1)))
+            e = jnp.where(hold, w > 0, e1)
             carry = ((po, qo, ao), (p1, q1, a1), (dp, dq, da), jnp.minimum(age + 1, frames), seen, seen1, e)
             return carry, (po, qo, ao, e)
 
@@ -129,7 +144,11 @@ def make_ease(spec: hu.HumanoidSpec, frames: int):
         zero = (jnp.zeros(3), jnp.zeros(3), jnp.zeros(ang.shape[1:]))
         f0 = jnp.asarray(False)
         carry0 = (first, first, zero, jnp.asarray(frames, jnp.int32), f0, f0, f0)
-        _, (po, qo, ao, eased) = jax.lax.scan(step, carry0, (p, quat, ang, jumps, observed))
+        if before:  # backwards in time: the frame before a jump is where it starts
+            jumps = jnp.concatenate([jumps[1:], jnp.zeros((1,), bool)])
+            first = (p[-1], quat[-1], ang[-1])
+            carry0 = (first, first, *carry0[2:])
+        _, (po, qo, ao, eased) = jax.lax.scan(step, carry0, (p, quat, ang, jumps, observed), reverse=before)
         out = join(qpos, po, qo, ao)
         # no foot pushed into the floor by the offset: lift the root where the eased sole is lower
         low_sim, low_out = sole_low(qpos), sole_low(out)

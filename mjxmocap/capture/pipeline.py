@@ -141,6 +141,10 @@ def default_config() -> ml_collections.ConfigDict:
     # (``capture.ease``: an offset that fades out; 0 = the simulated motion as it is).
     # Not part of the compiled capture: infer and evaluate apply it to its output.
     c.ease_frames = 0
+    # Which frames carry the fading offset: those "before" a jump (led into the reset frame)
+    # or "after" it (continuing the motion before it). Side by side on the held-out clips,
+    # "before" kept MPJPE and e_s lower (experiments/results/ease_resets.json).
+    c.ease_side = "before"
     return c.lock()
 
 
