@@ -118,6 +118,12 @@ def demo_part(res: dict, key: str, runs, module: str, argv, t0: float) -> None:
     res[key]["wall_s"] = time.time() - t0
 
 
+def read_result(path: str) -> dict:
+    """A result JSON written earlier (``--demo-only`` adds to it)."""
+    with open(path) as f:
+        return json.load(f)
+
+
 def write_updated(res: dict, out: str) -> None:
     """Write back a result that ``--demo-only`` added to (its command and machine stay the first run's)."""
     with open(out, "w") as f:

@@ -1,6 +1,6 @@
 """Easing the output across reset jumps (``capture.ease``), side by side with the simulated output.
 
-    python -m experiments.ease_resets [--frames 0,4,8,12] [--seeds 0,1] [--modes full]
+    python -m experiments.ease_resets [--frames 0,4,8] [--sides after,before] [--seeds 0,1] [--modes full] [--demo]
         [--out experiments/results/ease_resets.json]
 
 Where tracking fails the capture resets the humanoid onto the estimate: a
@@ -35,6 +35,7 @@ import numpy as np  # noqa: E402
 
 from experiments import _heldout as H  # noqa: E402
 from mjxmocap.capture import pipeline as P  # noqa: E402
+from mjxmocap.config import EASE_SIDES  # noqa: E402
 
 FIGS = ("mpjpe_mm", "pa_mpjpe_mm", "e_s_mm", "e_s_tracked_mm", "sigma_s_mm", "jitter_m_s3", "foot_sliding_mm",
         "penetration_mm", "floating_mm", "success_frames", "eased_frames")  # fmt: skip
@@ -117,8 +118,8 @@ def _plot(res: dict, png: str) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--frames", default="0,4,8,12", help="ease_frames values (0 = the capture as it is)")
-    ap.add_argument("--sides", default="after", help="ease_side values (after, before) for every k > 0")
+    ap.add_argument("--frames", default="0,4,8", help="ease_frames values (0 = the capture as it is)")
+    ap.add_argument("--sides", default="after,before", help="ease_side values (after, before) for every k > 0")
     ap.add_argument("--modes", default="full", help="capture modes to evaluate")
     ap.add_argument("--seeds", default="0,1", help="seeds (observations and key), each with every value")
     ap.add_argument("--max-frames", type=int, default=300)
@@ -134,17 +135,14 @@ def main(argv=None) -> int:
         frames, sides = H.parse_list(a.frames, int), H.parse_list(a.sides)
         if not frames or min(frames) < 0:
             raise ValueError("--frames: values >= 0")
-        if not sides or any(x not in ("after", "before") for x in sides):
-            raise ValueError("--sides: after, before")
+        if not sides or any(x not in EASE_SIDES for x in sides):
+            raise ValueError(f"--sides: among {EASE_SIDES}")
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     t0 = time.time()
     if a.demo_only:
-        import json
-
-        with open(a.out) as f:
-            res = json.load(f)
+        res = H.read_result(a.out)
     else:
         res = run(frames, sides, seeds, modes, a.max_frames)
         res.update(seeds=seeds, frames=frames, sides=sides)
@@ -158,6 +156,7 @@ def main(argv=None) -> int:
                                               for f, v in o.items()))  # fmt: skip
         H.write_updated(res, a.out)
     return 0
+
 
 if __name__ == "__main__":
     sys.exit(main())

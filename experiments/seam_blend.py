@@ -196,10 +196,7 @@ def main(argv=None) -> int:
         return 2
     t0 = time.time()
     if a.demo_only:
-        import json
-
-        with open(a.out) as f:
-            res = json.load(f)
+        res = H.read_result(a.out)
     else:
         res = run(seeds, modes, a.max_frames)
         for name, r in res["runs"].items():

@@ -12,6 +12,8 @@ import ml_collections
 # Simulators of the capture's humanoid (``capture.pipeline.resolve_physics``); here so that
 # the CLI parsers can list them without importing the pipeline.
 CAPTURE_PHYSICS = ("auto", "mjx", "mujoco_c")
+# Which frames carry the offset when the output is eased across a reset jump (``capture.ease``).
+EASE_SIDES = ("before", "after")
 
 
 def load_config_file(path: str) -> ml_collections.ConfigDict:

@@ -54,6 +54,7 @@ import numpy as np  # noqa: E402
 from mjxmocap import parallel  # noqa: E402
 from mjxmocap.camera import camera_to_world  # noqa: E402
 from mjxmocap.capture import pipeline as P  # noqa: E402
+from mjxmocap.config import EASE_SIDES  # noqa: E402
 from mjxmocap.eval import metrics as M  # noqa: E402
 from mjxmocap.vision import features as feat  # noqa: E402
 
@@ -279,7 +280,7 @@ def main(argv=None) -> int:
                     help="no cross-fade of each window's estimate from the previous window's (config.blend_seams)")
     ap.add_argument("--ease-resets", type=int, default=P.default_config().ease_frames,
                     help="frames over which the output is eased across each reset jump (capture.ease; 0 = off)")
-    ap.add_argument("--ease-side", default=P.default_config().ease_side, choices=("after", "before"),
+    ap.add_argument("--ease-side", default=P.default_config().ease_side, choices=EASE_SIDES,
                     help="with --ease-resets: the frames before each jump carry the fading offset, or those after")
     ap.add_argument("--end-padding", default="hold", choices=P.END_PADDING,
                     help="frames past a clip's end: its last frame held, or undetected (pipeline.window_batch)")

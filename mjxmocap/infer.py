@@ -372,7 +372,7 @@ def run(args, log=print) -> dict:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from mjxmocap.config import CAPTURE_PHYSICS
+    from mjxmocap.config import CAPTURE_PHYSICS, EASE_SIDES
     ap = argparse.ArgumentParser(prog="python -m mjxmocap.infer", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
     ap.add_argument("--video", required=True, help="input video (anything OpenCV decodes)")
@@ -401,7 +401,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="fade each reset jump out over this many frames after it (capture.ease; the eased "
                          "frames are then no longer simulated; 0 = the simulated motion as it is; default: the "
                          "capture config's ease_frames)")
-    ap.add_argument("--ease-side", default=None, choices=("after", "before"),
+    ap.add_argument("--ease-side", default=None, choices=EASE_SIDES,
                     help="with --ease-resets: the frames before each jump carry the fading offset, led into "
                          "the reset, or those after it (default: the capture config's ease_side, before)")
     ap.add_argument("--physics", default="auto", choices=CAPTURE_PHYSICS,

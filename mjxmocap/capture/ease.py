@@ -39,6 +39,7 @@ from mjxmocap.body import humanoid as hu
 from mjxmocap.body import kinematics as kin
 from mjxmocap.body import rotations as rot
 from mjxmocap.body import skeleton as sk
+from mjxmocap.config import EASE_SIDES
 
 
 def reset_jumps(success, observed) -> np.ndarray:
@@ -76,7 +77,7 @@ def make_bodies(spec: hu.HumanoidSpec):
     return bodies
 
 
-SIDES = ("after", "before")
+SIDES = EASE_SIDES
 
 
 def make_ease(spec: hu.HumanoidSpec, frames: int, side: str = "before"):

@@ -689,8 +689,10 @@ CHUNK_OVERLAP_S = 0.5
 
 
 class _NoBar:
+    """The progress bar of a chunk tracked in a worker process: it counts nothing (the parent's bar does)."""
+
     def update(self, n: int = 1) -> None:
-        pass
+        """Nothing to show."""
 
 
 def _chunk_track(path, lo: int, hi: int, cover: int, p: _Params, window: int, every: int, estimate: Estimator):
