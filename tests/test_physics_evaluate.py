@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from mjxmocap.body import humanoid as hu
 from mjxmocap.physics import evaluate as ev
@@ -72,6 +73,19 @@ def test_cli_runs_pd_baseline_on_heldout_and_rejects_a_missing_policy(tmp_path, 
     assert not np.allclose(clean, noisy, rtol=1e-3)
     assert ev.main(["--policy", str(tmp_path / "nope.msgpack"), "--out", str(out)]) == 2
     assert "not found" in capsys.readouterr().err
+
+
+def test_a_checkpoint_without_its_json_says_so(tmp_path):
+    import shutil
+
+    bare = tmp_path / "policy.msgpack"
+    shutil.copy(ev.DEFAULT_POLICY, bare)
+    with pytest.raises(ValueError, match="has no 'policy.json' beside it"):
+        ev.load_policy(str(bare))
+    with pytest.raises(ValueError, match="not found"):
+        ev.check_checkpoint_files(str(tmp_path / "nope.msgpack"))
+    shutil.copy(ev.DEFAULT_POLICY.replace(".msgpack", ".json"), tmp_path / "policy.json")
+    ev.check_checkpoint_files(str(bare))  # both there: no error
 
 
 def test_policies_from_before_grounding_load_as_they_were_trained(tmp_path):

@@ -186,8 +186,7 @@ def load_models(vae: str, denoiser: str, policy: str) -> tuple[Models, dict]:
     """(Models, params {vae, denoiser, policy}) from checkpoint paths (msgpack + JSON beside each)."""
     vae_path, denoiser_path, policy_path = vae, denoiser, policy
     for p in (vae_path, denoiser_path, policy_path):
-        if not os.path.exists(p) or not os.path.exists(os.path.splitext(p)[0] + ".json"):
-            raise ValueError(f"model file {p!r} (and its .json beside it) not found")
+        peval.check_checkpoint_files(p)
 
     def load(kind, loader, p):
         try:

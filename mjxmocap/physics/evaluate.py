@@ -41,11 +41,20 @@ DEFAULT_POLICY = os.path.join(REPO, "assets", "policy", "tracking_policy.msgpack
 SUCCESS_DISTANCE = 0.5
 
 
+def check_checkpoint_files(path: str, what: str = "model file") -> None:
+    """Raise a ValueError naming what is missing: the checkpoint or the JSON beside it (its config)."""
+    meta_path = os.path.splitext(path)[0] + ".json"
+    if not os.path.exists(path):
+        raise ValueError(f"{what} {path!r} not found")
+    if not os.path.exists(meta_path):
+        raise ValueError(f"{what} {path!r} has no {os.path.basename(meta_path)!r} beside it: that JSON holds "
+                         "its config (network sizes, training data); copy it along with the .msgpack")
+
+
 def load_policy(path: str):
     """(config, params, obs_size, action_size) of a saved policy (msgpack + json)."""
     meta_path = os.path.splitext(path)[0] + ".json"
-    if not os.path.exists(path) or not os.path.exists(meta_path):
-        raise ValueError(f"policy {path!r} (and its .json beside it) not found")
+    check_checkpoint_files(path, "policy")
     with open(meta_path) as f:
         meta = json.load(f)
     cfg = trainlib.default_config().copy_and_resolve_references()
