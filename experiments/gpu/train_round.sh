@@ -5,7 +5,8 @@
 #   bash experiments/gpu/train_round.sh SECONDS   (writes everything to $OUT)
 # gpu_in/ may hold: policy/policy_latest.{msgpack,json}, vae/, denoiser/, jc.tgz
 # Carry [".whl", "gpu_in"]; the carry limit is 64 MiB with the tracked files, so leave
-# pyopengl out of .whl (training renders nothing; mujoco imports GL inside try/except).
+# pyopengl, glfw, tensorboardx and mujoco_studio out of .whl (training renders nothing;
+# mujoco imports GL inside try/except and never imports mujoco.studio).
 # TRAIN_ARGS is appended to the policy trainer (e.g. "--set ppo.num_evals=200").
 # VAE_SET / DN_SET are appended to the lifting trainers' --set, e.g. a wider camera aim
 # (experiments/lifting_camera_aim.py): VAE_SET="obs.camera.yaw_jitter_deg=10 obs.camera.pitch_jitter_deg=5".
