@@ -1,0 +1,121 @@
+"""A picture of the tracking policy's progress: training episodes and held-out scores against env steps.
+
+    python -m experiments.plot_policy_progress [--policy assets/policy/tracking_policy.json]
+        [--out docs/policy_progress.png]
+
+Left: the training history stored in the shipped policy's JSON (2 M-step
+windows of the GPU rounds it went through): mean episode length (frames
+before the 0.5 m termination) and mean body error in those episodes.
+Right: every held-out evaluation in ``experiments/results/policy_eval*.json``
+that names its env steps (MJX, grounded clean and noisy references, 300
+frames): mean body error before failure, with issue 3's 50 mm target drawn
+in (the frames held are printed). Nothing is measured here; the figures are read from files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def training_history(meta: dict) -> dict[str, list[float]]:
+    """Env steps (M), episode length (frames) and body error (mm) of each history row."""
+    rows = [r for r in meta.get("history", []) if "episode/length" in r and "episode/mean_err" in r]
+    rows.sort(key=lambda r: r["step"])
+    return {
+        "steps_m": [r["step"] / 1e6 for r in rows],
+        "length": [r["episode/length"] for r in rows],
+        "err_mm": [1000 * r["episode/mean_err"] / max(r["episode/length"], 1) for r in rows],
+    }
+
+
+def heldout_evaluations(results_dir: str) -> list[dict]:
+    """One row per MJX held-out evaluation with a step count (the PD-only baseline has none)."""
+    out = []
+    for path in sorted(glob.glob(os.path.join(results_dir, "policy_eval*.json"))):
+        with open(path) as f:
+            d = json.load(f)
+        steps = d.get("policy_env_steps")
+        splits = d.get("splits", {})
+        if not steps or d.get("physics", "mjx") != "mjx" or "heldout_clean" not in splits:
+            continue
+        if not d.get("reference_ground_feet", False):  # the early ungrounded runs are judged otherwise
+            continue
+        # CPU runs 5 and 6 were branches that were not continued: drawn apart from the line
+        name = os.path.basename(path)
+        row = {"file": name, "steps_m": steps / 1e6, "branch": "cpu_run" in name or "cpu_c" in name}
+        for kind in ("clean", "noisy"):
+            o = splits.get(f"heldout_{kind}", {}).get("overall")
+            if o:  # older files lack the frame count
+                row[kind] = (o.get("mean_frames_before_failure"), o["mean_body_error_mm"])
+        out.append(row)
+    # a checkpoint evaluated twice (a re-run) keeps its first file in name order
+    seen, uniq = set(), []
+    for r in sorted(out, key=lambda r: r["steps_m"]):
+        if r["steps_m"] not in seen:
+            seen.add(r["steps_m"])
+            uniq.append(r)
+    return uniq
+
+
+def plot(meta: dict, evals: list[dict], out: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    h = training_history(meta)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.5))
+    a.plot(h["steps_m"], h["length"], "o-", color="tab:blue", ms=3, label="episode length (frames)")
+    a.set_xlabel("env steps (M)")
+    a.set_ylabel("training episode length (frames)", color="tab:blue")
+    a2 = a.twinx()
+    a2.plot(h["steps_m"], h["err_mm"], "s-", color="tab:red", ms=3, label="body error (mm)")
+    a2.set_ylabel("training body error (mm)", color="tab:red")
+    a.set_title(f"training, {len(h['steps_m'])} windows of 2 M steps (shipped policy's JSON)")
+    a.grid(alpha=0.3)
+    for kind, style in (("clean", "o-"), ("noisy", "s--")):
+        pts = [(r["steps_m"], r[kind]) for r in evals if kind in r and not r["branch"]]
+        line = b.plot([p[0] for p in pts], [p[1][1] for p in pts], style, label=f"held-out body error, {kind}")
+        side = [(r["steps_m"], r[kind]) for r in evals if kind in r and r["branch"]]
+        b.plot([p[0] for p in side], [p[1][1] for p in side], "x", color=line[0].get_color(), ms=8,
+               label=f"{kind}, CPU branches not continued")
+    b.axhline(50, color="k", lw=1, ls=":", label="issue 3 target: 50 mm")
+    b.set_xlabel("env steps (M)")
+    b.set_ylabel("mean body error before failure (mm)")
+    b.set_ylim(0, None)
+    b.set_title("held-out clips, MJX, 300 frames (results/policy_eval*.json)")
+    b.grid(alpha=0.3)
+    b.legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
+    fig.savefig(out, dpi=90)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--policy", default=os.path.join(REPO, "assets", "policy", "tracking_policy.json"))
+    ap.add_argument("--results", default=os.path.join(REPO, "experiments", "results"))
+    ap.add_argument("--out", default=os.path.join(REPO, "docs", "policy_progress.png"))
+    a = ap.parse_args(argv)
+    if not os.path.isfile(a.policy):
+        ap.error(f"--policy: {a.policy} not found (the policy's JSON, beside its .msgpack)")
+    with open(a.policy) as f:
+        meta = json.load(f)
+    evals = heldout_evaluations(a.results)
+    plot(meta, evals, a.out)
+    for r in evals:
+        cells = [f"{k} {r[k][1]:6.1f} mm" + (f" / {r[k][0]:5.1f} frames" if r[k][0] is not None else "")
+                 for k in ("clean", "noisy") if k in r]
+        print(f"{r['steps_m']:7.1f} M  " + "  ".join(cells) + f"  ({r['file']}{', branch' if r['branch'] else ''})")
+    print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
