@@ -29,6 +29,8 @@ def training_history(meta: dict) -> dict[str, list[float]]:
     return {
         "steps_m": [r["step"] / 1e6 for r in rows],
         "length": [r["episode/length"] for r in rows],
+        # episode/mean_err is summed over an episode's steps; per step in mm as physics.train's progress
+        # line prints it (not imported from there: that would load jax and brax for a picture)
         "err_mm": [1000 * r["episode/mean_err"] / max(r["episode/length"], 1) for r in rows],
     }
 
