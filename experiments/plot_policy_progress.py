@@ -9,7 +9,12 @@ before the 0.5 m termination) and mean body error in those episodes.
 Right: every held-out evaluation in ``experiments/results/policy_eval*.json``
 that names its env steps (MJX, grounded clean and noisy references, 300
 frames): mean body error before failure, with issue 3's 50 mm target drawn
-in (the frames held are printed). Nothing is measured here; the figures are read from files.
+in (the frames held are printed).
+Third: the MuJoCo C evaluations that score both splits
+(``policy_eval_mujoco_c*.json`` with ``train_clean`` and frame counts):
+frames held on the training clips against the held-out clips, the picture
+of what the policy learns for the clips it trains on and what carries over.
+Nothing is measured here; the figures are read from files.
 """
 
 from __future__ import annotations
@@ -64,14 +69,40 @@ def heldout_evaluations(results_dir: str) -> list[dict]:
     return uniq
 
 
-def plot(meta: dict, evals: list[dict], out: str) -> None:
+def train_vs_heldout(results_dir: str) -> list[dict]:
+    """One row per MuJoCo C evaluation of both splits: frames held, clean and noisy, train and held-out."""
+    out = []
+    for path in sorted(glob.glob(os.path.join(results_dir, "policy_eval*.json"))):
+        with open(path) as f:
+            d = json.load(f)
+        splits = d.get("splits", {})
+        steps = d.get("policy_env_steps")
+        if not steps or d.get("physics") != "mujoco_c" or not d.get("reference_ground_feet", False):
+            continue
+        names = [f"{s}_{k}" for s in ("train", "heldout") for k in ("clean", "noisy")]
+        if not all("mean_frames_before_failure" in splits.get(n, {}).get("overall", {}) for n in names):
+            continue  # older files score one split, or lack the frame count
+        row = {"file": os.path.basename(path), "steps_m": steps / 1e6}
+        row.update({n: splits[n]["overall"]["mean_frames_before_failure"] for n in names})
+        out.append(row)
+    seen, uniq = set(), []
+    for r in sorted(out, key=lambda r: r["steps_m"]):
+        if r["steps_m"] not in seen:
+            seen.add(r["steps_m"])
+            uniq.append(r)
+    return uniq
+
+
+def plot(meta: dict, evals: list[dict], out: str, splits: list[dict] | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     h = training_history(meta)
-    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.5))
+    splits = splits or []
+    fig, axes = plt.subplots(1, 3 if splits else 2, figsize=(18 if splits else 12, 4.5))
+    a, b = axes[0], axes[1]
     a.plot(h["steps_m"], h["length"], "o-", color="tab:blue", ms=3, label="episode length (frames)")
     a.set_xlabel("env steps (M)")
     a.set_ylabel("training episode length (frames)", color="tab:blue")
@@ -93,6 +124,18 @@ def plot(meta: dict, evals: list[dict], out: str) -> None:
     b.set_title("held-out clips, MJX, 300 frames (results/policy_eval*.json)")
     b.grid(alpha=0.3)
     b.legend(loc="lower left", fontsize=8)
+    if splits:
+        c = axes[2]
+        xs = [r["steps_m"] for r in splits]
+        for name, style, color in (("train_clean", "o-", "tab:green"), ("train_noisy", "s--", "tab:green"),
+                                   ("heldout_clean", "o-", "tab:purple"), ("heldout_noisy", "s--", "tab:purple")):
+            c.plot(xs, [r[name] for r in splits], style, color=color, label=name.replace("_", ", "))
+        c.set_xlabel("env steps (M)")
+        c.set_ylabel("mean frames held before failure (of 300)")
+        c.set_ylim(0, None)
+        c.set_title("training vs held-out clips, MuJoCo C (policy_eval_mujoco_c*)")
+        c.grid(alpha=0.3)
+        c.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
     fig.savefig(out, dpi=90)
@@ -110,11 +153,16 @@ def main(argv=None) -> int:
     with open(a.policy) as f:
         meta = json.load(f)
     evals = heldout_evaluations(a.results)
-    plot(meta, evals, a.out)
+    splits = train_vs_heldout(a.results)
+    plot(meta, evals, a.out, splits)
     for r in evals:
         cells = [f"{k} {r[k][1]:6.1f} mm" + (f" / {r[k][0]:5.1f} frames" if r[k][0] is not None else "")
                  for k in ("clean", "noisy") if k in r]
         print(f"{r['steps_m']:7.1f} M  " + "  ".join(cells) + f"  ({r['file']}{', branch' if r['branch'] else ''})")
+    for r in splits:
+        print(f"{r['steps_m']:7.1f} M  MuJoCo C frames held: train {r['train_clean']:5.1f} clean, "
+              f"{r['train_noisy']:5.1f} noisy; held-out {r['heldout_clean']:5.1f} clean, "
+              f"{r['heldout_noisy']:5.1f} noisy  ({r['file']})")
     print(f"wrote {a.out}")
     return 0
 

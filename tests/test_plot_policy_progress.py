@@ -55,6 +55,34 @@ def test_training_history_in_mm_and_the_picture(tmp_path):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
 
 
+def test_train_vs_heldout_needs_both_splits_with_frames(tmp_path):
+    def both(steps, train_frames, physics="mujoco_c", frames=True):
+        d = _eval(steps, 120.0, 130.0, physics=physics, frames=frames)
+        for kind in ("clean", "noisy"):
+            o = {"mean_body_error_mm": 100.0, "success_rate": 0.0}
+            if frames:
+                o["mean_frames_before_failure"] = train_frames
+            d["splits"][f"train_{kind}"] = {"overall": o}
+        return d
+
+    files = {
+        "policy_eval_mujoco_c_20.0M.json": both(20_000_000, 70.0),
+        "policy_eval_mujoco_c_10.0M.json": both(10_000_000, 60.0),
+        "policy_eval_mujoco_c_5.0M.json": both(5_000_000, 1.0, frames=False),  # no frame counts
+        "policy_eval_mujoco_c_7.0M.json": _eval(7_000_000, 1.0, 1.0, physics="mujoco_c"),  # held-out only
+        "policy_eval_30.0M_steps.json": both(30_000_000, 1.0, physics="mjx"),  # the other engine
+    }
+    for name, d in files.items():
+        (tmp_path / name).write_text(json.dumps(d))
+    rows = ppp.train_vs_heldout(str(tmp_path))
+    assert [r["steps_m"] for r in rows] == [10.0, 20.0]
+    assert rows[1]["train_clean"] == 70.0 and rows[1]["heldout_noisy"] == 40.0
+    meta = {"history": [{"step": 2_000_000, "episode/length": 40.0, "episode/mean_err": 6.0}]}
+    out = tmp_path / "p.png"
+    ppp.plot(meta, ppp.heldout_evaluations(str(tmp_path)), str(out), rows)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
 def test_missing_policy_json_is_a_clear_error(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
         ppp.main(["--policy", str(tmp_path / "none.json"), "--out", str(tmp_path / "p.png")])
