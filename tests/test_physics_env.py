@@ -191,6 +191,55 @@ def test_training_clips_are_cut_where_a_playground_holds_the_body(standing_env):
     assert kept.mean() > 0.3
 
 
+def test_retime_clip_plays_the_motion_faster_or_slower():
+    from scipy.spatial.transform import Rotation
+
+    t = np.arange(31, dtype=np.float64)
+    root = np.stack([0.1 * t, np.zeros_like(t), np.full_like(t, 0.9)], -1)  # 3 m/s at 30 fps
+    yaw = Rotation.from_euler("z", 0.05 * t[:, None]).as_matrix()  # 1.5 rad/s about z
+    rm = np.broadcast_to(yaw[:, None], (31, 24, 3, 3)).copy()
+    same = reflib.retime_clip(root, rm, 1.0)
+    np.testing.assert_array_equal(same[0], root.astype(np.float32))
+    fast_root, fast_rm = reflib.retime_clip(root, rm, 1.25)
+    # 30 input steps at 1.25 per output step: 24 steps, 25 frames; the last frame is the input's last
+    assert fast_root.shape == (25, 3) and fast_rm.shape == (25, 24, 3, 3)
+    np.testing.assert_allclose(np.diff(fast_root[:, 0]), 0.125, atol=1e-5)  # 1.25 x the speed
+    np.testing.assert_allclose(fast_root[-1], root[-1], atol=1e-5)
+    ang = Rotation.from_matrix(fast_rm[:, 7].astype(np.float64)).as_euler("xyz")[:, 2]
+    np.testing.assert_allclose(np.diff(ang), 0.0625, atol=1e-5)  # slerp keeps the rate, times 1.25
+    slow_root, _ = reflib.retime_clip(root, rm, 0.8)
+    assert slow_root.shape == (38, 3)  # 30 / 0.8 = 37.5 steps: 37 steps, 38 frames, none past the end
+    np.testing.assert_allclose(np.diff(slow_root[:, 0]), 0.08, atol=1e-5)
+    assert slow_root[-1, 0] <= root[-1, 0] + 1e-6
+    with pytest.raises(ValueError, match="speed"):
+        reflib.retime_clip(root, rm, 0.0)
+
+
+def test_training_speeds_add_retimed_copies_of_every_clip(standing_env):
+    from mjxmocap.physics import train
+
+    cfg = train.default_config().copy_and_resolve_references()
+    cfg.data.include = ("humanoid3d_walk",)
+    spec = standing_env.spec
+    base, base_infos = train.load_clips(cfg, spec)
+    cfg.data.speeds = (0.8, 1.0, 1.25)
+    clips, infos = train.load_clips(cfg, spec)
+    assert [i["name"] for i in infos] == [
+        "humanoid3d_walk@x0.8", "humanoid3d_walk", "humanoid3d_walk@x1.25",
+        "humanoid3d_walk@mirrored@x0.8", "humanoid3d_walk@mirrored", "humanoid3d_walk@mirrored@x1.25"]  # fmt: skip
+    n = len(base[0][0])
+    np.testing.assert_array_equal(clips[1][0], base[0][0])  # speed 1 is the clip itself
+    assert len(clips[0][0]) == int(np.floor((n - 1) / 0.8 + 1e-6)) + 1
+    assert len(clips[2][0]) == int(np.floor((n - 1) / 1.25 + 1e-6)) + 1
+    # the same path, covered in fewer frames: 1.25 x the distance per frame
+    step = lambda r: np.linalg.norm(np.diff(r[:, :2], axis=0), axis=-1).sum() / (len(r) - 1)  # noqa: E731
+    assert step(clips[2][0]) == pytest.approx(1.25 * step(base[0][0]), rel=0.05)
+    assert infos[2]["speed"] == 1.25 and "speed" not in infos[1]
+    cfg.data.speeds = (1.0, -1.0)
+    with pytest.raises(ValueError, match="speeds"):
+        train.load_clips(cfg, spec)
+
+
 def test_noise_is_deterministic_and_scaled():
     cfg = noise_lib.default_noise_config().copy_and_resolve_references()
     cfg.clean_prob = 0.0

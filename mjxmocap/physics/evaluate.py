@@ -2,7 +2,7 @@
 
     python -m mjxmocap.physics.evaluate [--policy assets/policy/tracking_policy.msgpack]
         [--splits train,heldout] [--max-frames 0] [--pd-only] [--physics mjx|mujoco_c]
-        [--out experiments/results/policy_eval.json]
+        [--speed 1.0] [--out experiments/results/policy_eval.json]
 
 Each clip is tracked from its first frame to its last with the deterministic
 policy, once with the clean reference and once with the documented reference
@@ -14,7 +14,9 @@ clip fails as soon as the mean body distance to the clean reference exceeds
 none), mean body-position error (mm, over the frames before a failure),
 foot sliding (mm/frame where the reference foot is planted) and ground
 penetration of the foot soles (mean depth mm, share of frames > 5 mm).
-No helper forces exist in the env; every result says so.
+No helper forces exist in the env; every result says so. ``--speed`` plays
+every clip that many times as fast (reference.retime_clip) before it is
+tracked: what a policy does with a tempo it did not see.
 """
 
 from __future__ import annotations
@@ -164,7 +166,7 @@ def _overall(rows):
 
 def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0, log=print,
              pd_only: bool = False, physics: str = "mjx", ground_feet: bool | None = None,
-             cut_unsupported: bool | None = None) -> dict:  # fmt: skip
+             cut_unsupported: bool | None = None, speed: float = 1.0) -> dict:  # fmt: skip
     """pd_only: zero residual (PD servos on the reference alone, the policy's
     env config): the baseline that shows what the policy adds. physics: the
     engine the humanoid runs on, "mjx" (what the capture uses; the default
@@ -173,7 +175,10 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
     (reference.build_reference); None = as the policy's config says.
     cut_unsupported: judge the trackable segments of clips with stretches no
     flat floor holds (train.load_clips, data.max_unsupported_s) or whole
-    clips; None = as the policy was trained."""
+    clips; None = as the policy was trained. speed: every clip played that
+    many times as fast (1 = as recorded, whatever the policy trained on)."""
+    if not speed > 0:
+        raise ValueError(f"--speed must be > 0, got {speed}")
     cfg, params, obs_size, act_size, meta = load_policy(policy_path)
     policy = trainlib.make_policy_fn(cfg, params, obs_size, act_size, deterministic=True)
     if pd_only:
@@ -188,7 +193,7 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
                "policy_env_steps": None if pd_only else meta.get("total_env_steps"),
                "physics": physics, "policy_trained_on": cfg.env.physics,
                "reference_ground_feet": bool(cfg.data.ground_feet),
-               "cut_unsupported_s": float(cfg.data.max_unsupported_s),
+               "cut_unsupported_s": float(cfg.data.max_unsupported_s), "speed": float(speed),
                "helper_forces": "none (the env has no residual root force)", "device": str(jax.devices()[0]),
                "host": platform.node(), "success_rule": f"mean body distance <= {SUCCESS_DISTANCE} m on every frame",
                "splits": {}}  # fmt: skip
@@ -197,6 +202,7 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
         dcfg.data.split = split
         dcfg.data.mirror = False
         dcfg.data.max_clips = 0
+        dcfg.data.speeds = (float(speed),)
         clips, infos = trainlib.load_clips(dcfg, spec)
         if max_frames:
             clips = [(r[:max_frames], m[:max_frames]) for r, m in clips]
@@ -240,13 +246,15 @@ def main(argv=None):
     ap.add_argument("--cut-unsupported", default=None, action=argparse.BooleanOptionalAction,
                     help="judge the segments of clips left after cutting stretches no flat floor holds "
                          "(train.load_clips; default: as the policy was trained)")  # fmt: skip
+    ap.add_argument("--speed", type=float, default=1.0,
+                    help="play every clip this many times as fast (e.g. 1.25; default 1: as recorded)")
     ap.add_argument("--out", default=None, help="default experiments/results/policy_eval[_pd_only].json")
     a = ap.parse_args(argv)
     if a.out is None:
         a.out = os.path.join(REPO, "experiments", "results", f"policy_eval{'_pd_only' if a.pd_only else ''}.json")
     try:
         res = evaluate(a.policy, tuple(a.splits.split(",")), a.max_frames, pd_only=a.pd_only, physics=a.physics,
-                       ground_feet=a.ground_feet, cut_unsupported=a.cut_unsupported)  # fmt: skip
+                       ground_feet=a.ground_feet, cut_unsupported=a.cut_unsupported, speed=a.speed)  # fmt: skip
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -112,6 +112,32 @@ def build_reference(spec: hu.HumanoidSpec, clips, fps: float = 30.0, ground_feet
     )  # fmt: skip
 
 
+def retime_clip(root_trans: np.ndarray, rotmats: np.ndarray, speed: float) -> tuple[np.ndarray, np.ndarray]:
+    """The clip played ``speed`` times as fast, at the same frame rate.
+
+    Output frame k shows the input at time k * speed (in input frames):
+    root translation linear, joint rotations slerp (motion.source), the
+    last input frame kept when it falls on the new grid. speed 1 returns
+    the input unchanged. A training augmentation (train.default_config,
+    ``data.speeds``): a walk at 0.8x or 1.25x is still a walk, and the
+    policy sees gaits and tempos the bank's few clips do not hold.
+    """
+    from mjxmocap.motion import source
+
+    speed = float(speed)
+    if not speed > 0:
+        raise ValueError(f"speed must be > 0, got {speed}")
+    root_trans, rotmats = np.asarray(root_trans, np.float32), np.asarray(rotmats, np.float32)
+    if speed == 1.0:
+        return root_trans, rotmats
+    t = np.arange(len(root_trans), dtype=np.float64)
+    n = int(np.floor((len(t) - 1) / speed + 1e-6)) + 1
+    new_t = np.minimum(np.arange(n) * speed, t[-1])
+    root = source.resample_linear(t, root_trans.astype(np.float64), new_t).astype(np.float32)
+    rm = source.resample_rotations(t, rotmats.astype(np.float64), new_t).astype(np.float32)
+    return root, rm
+
+
 def _lowest_sole_jnp(spec: hu.HumanoidSpec, body_pos, body_rot) -> jax.Array:
     nb, ids = spec.model.nbody, np.asarray(spec.body_ids)
     t = body_pos.shape[0]

@@ -143,6 +143,14 @@ def default_config() -> ConfigDict:
     c.data.support_height_m = 0.05
     c.data.unsupported_margin_s = 0.5
     c.data.min_segment_frames = 45
+    # Playback speeds of every clip and segment (mirrors included), each a
+    # clip of its own (reference.retime_clip): (1.0,) = the bank as it is.
+    # Why another speed might help: the shipped policy holds the train
+    # split's long walks for all 300 frames at 27-36 mm but the held-out
+    # long walk for 76-79 frames (policy_eval_mujoco_c_174.1M.json), and
+    # held-out scores stayed flat over 102 -> 174 M steps while the training
+    # clips' rose: it learns the bank's clips more than walking.
+    c.data.speeds = (1.0,)
     c.network = ConfigDict()
     c.network.policy_hidden = (512, 512, 256)
     c.network.value_hidden = (512, 512, 256)
@@ -233,6 +241,16 @@ def load_clips(cfg: ConfigDict, spec: hu.HumanoidSpec | None = None):
                 rmm = (rm * m[:, None] * m[None, :])[:, sk.MIRROR_PERM]
                 clips.append((root * m, rmm))
                 names.append({**info, **seg, "name": seg.get("name", info["name"]) + "@mirrored", "mirrored": True})
+    speeds = tuple(float(v) for v in cfg.data.speeds)
+    if not speeds or any(not v > 0 for v in speeds):
+        raise ValueError(f"data.speeds must be positive playback speeds, got {speeds}")
+    if speeds != (1.0,):
+        timed, timed_names = [], []
+        for (root, rm), info in zip(clips, names, strict=True):
+            for v in speeds:
+                timed.append(reflib.retime_clip(root, rm, v))
+                timed_names.append(info if v == 1.0 else {**info, "name": f"{info['name']}@x{v:g}", "speed": v})
+        clips, names = timed, timed_names
     if cfg.data.max_clips:
         clips, names = clips[: cfg.data.max_clips], names[: cfg.data.max_clips]
     if not clips:
