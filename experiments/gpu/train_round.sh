@@ -7,7 +7,8 @@
 # Carry [".whl", "gpu_in"]; the carry limit is 64 MiB with the tracked files, so leave
 # pyopengl, glfw, tensorboardx and mujoco_studio out of .whl (training renders nothing;
 # mujoco imports GL inside try/except and never imports mujoco.studio).
-# TRAIN_ARGS is appended to the policy trainer (e.g. "--set ppo.num_evals=200").
+# TRAIN_ARGS is appended to the policy trainer (e.g. "--set ppo.num_evals=200");
+# CONFIG picks its config file (default experiments/train_policy_gpu.py).
 # VAE_SET / DN_SET are appended to the lifting trainers' --set, e.g. a wider camera aim
 # (experiments/lifting_camera_aim.py): VAE_SET="obs.camera.yaw_jitter_deg=10 obs.camera.pitch_jitter_deg=5".
 # LIFT=0 skips the lifting trainers (the policy gets the whole GPU: 31 k env
@@ -59,7 +60,7 @@ RES=""
 [ -f $KEEP/policy/policy_latest.msgpack ] && RES="--resume $KEEP/policy/policy_latest.msgpack"
 echo "resume: ${RES:-none}; compile cache: $(du -sh /tmp/jc 2>/dev/null | cut -f1)"
 XLA_PYTHON_CLIENT_MEM_FRACTION=0.6 timeout $SECS python3 -m mjxmocap.physics.train \
-  --config experiments/train_policy_gpu.py --out $OUT/policy $RES ${TRAIN_ARGS:-} > $OUT/log.txt 2>&1
+  --config ${CONFIG:-experiments/train_policy_gpu.py} --out $OUT/policy $RES ${TRAIN_ARGS:-} > $OUT/log.txt 2>&1
 echo "policy rc $?"; grep -v warp $OUT/log.txt | tail -30
 [ -f $OUT/policy/policy_latest.msgpack ] && mkdir -p $KEEP/policy && cp $OUT/policy/policy_latest.* $KEEP/policy/
 if [ -n "$LIFT_PID" ]; then
