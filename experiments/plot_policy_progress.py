@@ -50,6 +50,8 @@ def heldout_evaluations(results_dir: str) -> list[dict]:
         splits = d.get("splits", {})
         if not steps or d.get("physics", "mjx") != "mjx" or "heldout_clean" not in splits:
             continue
+        if d.get("speed", 1.0) != 1.0:  # clips played faster or slower (evaluate --speed): another test
+            continue
         if not d.get("reference_ground_feet", False):  # the early ungrounded runs are judged otherwise
             continue
         # CPU runs 5 and 6 were branches that were not continued: drawn apart from the line
@@ -78,6 +80,8 @@ def train_vs_heldout(results_dir: str) -> list[dict]:
         splits = d.get("splits", {})
         steps = d.get("policy_env_steps")
         if not steps or d.get("physics") != "mujoco_c" or not d.get("reference_ground_feet", False):
+            continue
+        if d.get("speed", 1.0) != 1.0:
             continue
         names = [f"{s}_{k}" for s in ("train", "heldout") for k in ("clean", "noisy")]
         if not all("mean_frames_before_failure" in splits.get(n, {}).get("overall", {}) for n in names):

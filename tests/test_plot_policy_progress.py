@@ -27,6 +27,7 @@ def test_heldout_evaluations_filters_sorts_and_dedupes(tmp_path):
         "policy_eval_mujoco_c_40.0M.json": _eval(40_000_000, 1.0, 1.0, physics="mujoco_c"),  # other engine
         "policy_eval_old.json": _eval(5_000_000, 1.0, 1.0, grounded=False),  # judged otherwise
         "policy_eval_pd_only.json": _eval(None, 190.0, 190.0),  # no policy, no steps
+        "policy_eval_40.0M_speed1.25.json": {**_eval(40_000_000, 1.0, 1.0), "speed": 1.25},  # clips retimed
     }
     for name, d in files.items():
         (tmp_path / name).write_text(json.dumps(d))
@@ -71,6 +72,7 @@ def test_train_vs_heldout_needs_both_splits_with_frames(tmp_path):
         "policy_eval_mujoco_c_5.0M.json": both(5_000_000, 1.0, frames=False),  # no frame counts
         "policy_eval_mujoco_c_7.0M.json": _eval(7_000_000, 1.0, 1.0, physics="mujoco_c"),  # held-out only
         "policy_eval_30.0M_steps.json": both(30_000_000, 1.0, physics="mjx"),  # the other engine
+        "policy_eval_mujoco_c_20.0M_speed0.8.json": {**both(20_000_000, 1.0), "speed": 0.8},  # another test
     }
     for name, d in files.items():
         (tmp_path / name).write_text(json.dumps(d))
