@@ -40,6 +40,16 @@ def training_history(meta: dict) -> dict[str, list[float]]:
     }
 
 
+def _first_per_step(rows: list[dict]) -> list[dict]:
+    """Rows sorted by env steps; a checkpoint evaluated twice (a re-run) keeps its first file in name order."""
+    seen, uniq = set(), []
+    for r in sorted(rows, key=lambda r: r["steps_m"]):
+        if r["steps_m"] not in seen:
+            seen.add(r["steps_m"])
+            uniq.append(r)
+    return uniq
+
+
 def heldout_evaluations(results_dir: str) -> list[dict]:
     """One row per MJX held-out evaluation with a step count (the PD-only baseline has none)."""
     out = []
@@ -62,13 +72,7 @@ def heldout_evaluations(results_dir: str) -> list[dict]:
             if o:  # older files lack the frame count
                 row[kind] = (o.get("mean_frames_before_failure"), o["mean_body_error_mm"])
         out.append(row)
-    # a checkpoint evaluated twice (a re-run) keeps its first file in name order
-    seen, uniq = set(), []
-    for r in sorted(out, key=lambda r: r["steps_m"]):
-        if r["steps_m"] not in seen:
-            seen.add(r["steps_m"])
-            uniq.append(r)
-    return uniq
+    return _first_per_step(out)
 
 
 def train_vs_heldout(results_dir: str) -> list[dict]:
@@ -89,12 +93,17 @@ def train_vs_heldout(results_dir: str) -> list[dict]:
         row = {"file": os.path.basename(path), "steps_m": steps / 1e6}
         row.update({n: splits[n]["overall"]["mean_frames_before_failure"] for n in names})
         out.append(row)
-    seen, uniq = set(), []
-    for r in sorted(out, key=lambda r: r["steps_m"]):
-        if r["steps_m"] not in seen:
-            seen.add(r["steps_m"])
-            uniq.append(r)
-    return uniq
+    return _first_per_step(out)
+
+
+def _finish(ax, ylabel: str, title: str) -> None:
+    """Env steps along x, the y axis from 0, a grid and the legend: the right-hand panels' frame."""
+    ax.set_xlabel("env steps (M)")
+    ax.set_ylabel(ylabel)
+    ax.set_ylim(0, None)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower left", fontsize=8)
 
 
 def plot(meta: dict, evals: list[dict], out: str, splits: list[dict] | None = None) -> None:
@@ -122,24 +131,15 @@ def plot(meta: dict, evals: list[dict], out: str, splits: list[dict] | None = No
         b.plot([p[0] for p in side], [p[1][1] for p in side], "x", color=line[0].get_color(), ms=8,
                label=f"{kind}, CPU branches not continued")
     b.axhline(50, color="k", lw=1, ls=":", label="issue 3 target: 50 mm")
-    b.set_xlabel("env steps (M)")
-    b.set_ylabel("mean body error before failure (mm)")
-    b.set_ylim(0, None)
-    b.set_title("held-out clips, MJX, 300 frames (results/policy_eval*.json)")
-    b.grid(alpha=0.3)
-    b.legend(loc="lower left", fontsize=8)
+    _finish(b, "mean body error before failure (mm)", "held-out clips, MJX, 300 frames (results/policy_eval*.json)")
     if splits:
         c = axes[2]
         xs = [r["steps_m"] for r in splits]
         for name, style, color in (("train_clean", "o-", "tab:green"), ("train_noisy", "s--", "tab:green"),
                                    ("heldout_clean", "o-", "tab:purple"), ("heldout_noisy", "s--", "tab:purple")):
             c.plot(xs, [r[name] for r in splits], style, color=color, label=name.replace("_", ", "))
-        c.set_xlabel("env steps (M)")
-        c.set_ylabel("mean frames held before failure (of 300)")
-        c.set_ylim(0, None)
-        c.set_title("training vs held-out clips, MuJoCo C (policy_eval_mujoco_c*)")
-        c.grid(alpha=0.3)
-        c.legend(loc="lower left", fontsize=8)
+        _finish(c, "mean frames held before failure (of 300)",
+                "training vs held-out clips, MuJoCo C (policy_eval_mujoco_c*)")
     fig.tight_layout()
     os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
     fig.savefig(out, dpi=90)
