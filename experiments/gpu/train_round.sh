@@ -8,7 +8,10 @@
 # pyopengl, glfw, tensorboardx and mujoco_studio out of .whl (training renders nothing;
 # mujoco imports GL inside try/except and never imports mujoco.studio).
 # TRAIN_ARGS is appended to the policy trainer (e.g. "--set ppo.num_evals=200");
-# CONFIG picks its config file (default experiments/train_policy_gpu.py).
+# CONFIG picks its config file (default experiments/train_policy_gpu.py); CONFIG_B
+# (and TRAIN_ARGS_B) adds a second trainer beside it for an A/B from the same start:
+#   RESUME_FROM=assets/policy/training_state.msgpack LIFT=0 JC=0 \
+#     CONFIG_B=experiments/train_policy_gpu_speeds.py bash experiments/gpu/train_round.sh 530
 # VAE_SET / DN_SET are appended to the lifting trainers' --set, e.g. a wider camera aim
 # (experiments/lifting_camera_aim.py): VAE_SET="obs.camera.yaw_jitter_deg=10 obs.camera.pitch_jitter_deg=5".
 # LIFT=0 skips the lifting trainers (the policy gets the whole GPU: 31 k env
@@ -59,10 +62,32 @@ RES=""
 [ -f $IN/policy/policy_latest.msgpack ] && RES="--resume $IN/policy/policy_latest.msgpack"
 [ -f $KEEP/policy/policy_latest.msgpack ] && RES="--resume $KEEP/policy/policy_latest.msgpack"
 echo "resume: ${RES:-none}; compile cache: $(du -sh /tmp/jc 2>/dev/null | cut -f1)"
-XLA_PYTHON_CLIENT_MEM_FRACTION=0.6 timeout $SECS python3 -m mjxmocap.physics.train \
+# An A/B on one GPU: CONFIG_B set runs a second trainer beside the first, from the
+# same start (RESUME_FROM), with its own checkpoints in $OUT/policy_b (carried back
+# in gpu_in/policy_b/, kept in $KEEP/policy_b/ on a warm machine) and log_b.txt;
+# the two share the GPU's memory and time, so each gets about half the steps.
+MEM=0.6
+B_PID=""
+if [ -n "${CONFIG_B:-}" ]; then
+  MEM=0.3
+  RES_B=""
+  [ -n "${RESUME_FROM:-}" ] && RES_B="--resume $RESUME_FROM"
+  [ -f $IN/policy_b/policy_latest.msgpack ] && RES_B="--resume $IN/policy_b/policy_latest.msgpack"
+  [ -f $KEEP/policy_b/policy_latest.msgpack ] && RES_B="--resume $KEEP/policy_b/policy_latest.msgpack"
+  echo "B: $CONFIG_B, resume: ${RES_B:-none}"
+  mkdir -p $OUT/policy_b
+  XLA_PYTHON_CLIENT_MEM_FRACTION=$MEM timeout $SECS python3 -m mjxmocap.physics.train \
+    --config $CONFIG_B --out $OUT/policy_b $RES_B ${TRAIN_ARGS_B:-} > $OUT/log_b.txt 2>&1 &
+  B_PID=$!
+fi
+XLA_PYTHON_CLIENT_MEM_FRACTION=$MEM timeout $SECS python3 -m mjxmocap.physics.train \
   --config ${CONFIG:-experiments/train_policy_gpu.py} --out $OUT/policy $RES ${TRAIN_ARGS:-} > $OUT/log.txt 2>&1
 echo "policy rc $?"; grep -v warp $OUT/log.txt | tail -30
 [ -f $OUT/policy/policy_latest.msgpack ] && mkdir -p $KEEP/policy && cp $OUT/policy/policy_latest.* $KEEP/policy/
+if [ -n "$B_PID" ]; then
+  wait $B_PID; echo "policy B rc $?"; grep -v warp $OUT/log_b.txt | tail -30
+  [ -f $OUT/policy_b/policy_latest.msgpack ] && mkdir -p $KEEP/policy_b && cp $OUT/policy_b/policy_latest.* $KEEP/policy_b/
+fi
 if [ -n "$LIFT_PID" ]; then
   wait $LIFT_PID; echo '== lifting'; tail -15 /tmp/lift.log; (echo '== lifting'; cat /tmp/lift.log) >> $OUT/log.txt
 fi
