@@ -66,10 +66,12 @@ echo "resume: ${RES:-none}; compile cache: $(du -sh /tmp/jc 2>/dev/null | cut -f
 # same start (RESUME_FROM), with its own checkpoints in $OUT/policy_b (carried back
 # in gpu_in/policy_b/, kept in $KEEP/policy_b/ on a warm machine) and log_b.txt;
 # the two share the GPU's memory and time, so each gets about half the steps.
+# Checked on the 2-core CPU with experiments/train_policy_cpu.py for both arms (the
+# pip line removed): both train, checkpoint, and resume from $KEEP on a second call.
 MEM=0.6
 B_PID=""
 if [ -n "${CONFIG_B:-}" ]; then
-  MEM=0.3
+  MEM=${MEM_AB:-0.3}  # of the GPU's memory, each; the one-trainer round runs in 0.6
   RES_B=""
   [ -n "${RESUME_FROM:-}" ] && RES_B="--resume $RESUME_FROM"
   [ -f $IN/policy_b/policy_latest.msgpack ] && RES_B="--resume $IN/policy_b/policy_latest.msgpack"
