@@ -73,6 +73,9 @@ def test_cli_runs_pd_baseline_on_heldout_and_rejects_a_missing_policy(tmp_path, 
     assert not np.allclose(clean, noisy, rtol=1e-3)
     assert ev.main(["--policy", str(tmp_path / "nope.msgpack"), "--out", str(out)]) == 2
     assert "not found" in capsys.readouterr().err
+    assert ev.main(["--speed", "0", "--out", str(out)]) == 2  # a clear error, before any policy is loaded
+    assert "--speed must be > 0" in capsys.readouterr().err
+    assert res["speed"] == 1.0  # the default plays clips as recorded, and the file says so
 
 
 def test_a_checkpoint_without_its_json_says_so(tmp_path):
