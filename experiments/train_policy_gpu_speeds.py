@@ -14,7 +14,10 @@ any other (same networks and observation):
         CONFIG=experiments/train_policy_gpu_speeds.py bash experiments/gpu/train_round.sh 530
 
 Judge it against a plain continuation with the same steps, on held-out
-clips (MJX and MuJoCo C) and the capture bank, before shipping.
+clips (MJX and MuJoCo C) and the capture bank, before shipping
+(``CONFIG_B=`` in train_round.sh runs the two side by side). Checked on the
+2-core CPU with ``--set ppo.num_envs=16 ...``: it builds the 330-clip
+reference, resumes the shipped training state, trains and checkpoints.
 """
 
 import importlib.util
