@@ -20,16 +20,13 @@ clips (MJX and MuJoCo C) and the capture bank, before shipping
 reference, resumes the shipped training state, trains and checkpoints.
 """
 
-import importlib.util
 import os
+
+from mjxmocap.config import load_config_file
 
 
 def get_config():
-    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "train_policy_gpu.py")
-    spec = importlib.util.spec_from_file_location("_train_policy_gpu", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    c = mod.get_config().unlock()
+    c = load_config_file(os.path.join(os.path.dirname(os.path.abspath(__file__)), "train_policy_gpu.py")).unlock()
     # 0.8x-1.25x: a walk's cadence range between slow and brisk; the implied
     # gravity of a flight phase scales with speed^2 (0.64-1.56 g), which jumps
     # feel, so the range stays narrow.

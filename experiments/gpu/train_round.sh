@@ -57,10 +57,17 @@ fi
 # the value net restarts). A call within the machine's idle window also finds
 # the compile cache.
 KEEP=/tmp/mjx_round
-RES=""
-[ -n "${RESUME_FROM:-}" ] && RES="--resume $RESUME_FROM"
-[ -f $IN/policy/policy_latest.msgpack ] && RES="--resume $IN/policy/policy_latest.msgpack"
-[ -f $KEEP/policy/policy_latest.msgpack ] && RES="--resume $KEEP/policy/policy_latest.msgpack"
+# resume_arg DIR: the --resume for a trainer whose checkpoints live in DIR (policy, policy_b)
+resume_arg() {
+  local r=""
+  [ -n "${RESUME_FROM:-}" ] && r="--resume $RESUME_FROM"
+  [ -f $IN/$1/policy_latest.msgpack ] && r="--resume $IN/$1/policy_latest.msgpack"
+  [ -f $KEEP/$1/policy_latest.msgpack ] && r="--resume $KEEP/$1/policy_latest.msgpack"
+  echo "$r"
+}
+# keep DIR: this call's checkpoint of DIR stays on the machine for a call within its idle window
+keep() { [ -f $OUT/$1/policy_latest.msgpack ] && mkdir -p $KEEP/$1 && cp $OUT/$1/policy_latest.* $KEEP/$1/; }
+RES=$(resume_arg policy)
 echo "resume: ${RES:-none}; compile cache: $(du -sh /tmp/jc 2>/dev/null | cut -f1)"
 # An A/B on one GPU: CONFIG_B set runs a second trainer beside the first, from the
 # same start (RESUME_FROM), with its own checkpoints in $OUT/policy_b (carried back
@@ -72,10 +79,7 @@ MEM=0.6
 B_PID=""
 if [ -n "${CONFIG_B:-}" ]; then
   MEM=${MEM_AB:-0.3}  # of the GPU's memory, each; the one-trainer round runs in 0.6
-  RES_B=""
-  [ -n "${RESUME_FROM:-}" ] && RES_B="--resume $RESUME_FROM"
-  [ -f $IN/policy_b/policy_latest.msgpack ] && RES_B="--resume $IN/policy_b/policy_latest.msgpack"
-  [ -f $KEEP/policy_b/policy_latest.msgpack ] && RES_B="--resume $KEEP/policy_b/policy_latest.msgpack"
+  RES_B=$(resume_arg policy_b)
   echo "B: $CONFIG_B, resume: ${RES_B:-none}"
   mkdir -p $OUT/policy_b
   XLA_PYTHON_CLIENT_MEM_FRACTION=$MEM timeout $SECS python3 -m mjxmocap.physics.train \
@@ -85,10 +89,10 @@ fi
 XLA_PYTHON_CLIENT_MEM_FRACTION=$MEM timeout $SECS python3 -m mjxmocap.physics.train \
   --config ${CONFIG:-experiments/train_policy_gpu.py} --out $OUT/policy $RES ${TRAIN_ARGS:-} > $OUT/log.txt 2>&1
 echo "policy rc $?"; grep -v warp $OUT/log.txt | tail -30
-[ -f $OUT/policy/policy_latest.msgpack ] && mkdir -p $KEEP/policy && cp $OUT/policy/policy_latest.* $KEEP/policy/
+keep policy
 if [ -n "$B_PID" ]; then
   wait $B_PID; echo "policy B rc $?"; grep -v warp $OUT/log_b.txt | tail -30
-  [ -f $OUT/policy_b/policy_latest.msgpack ] && mkdir -p $KEEP/policy_b && cp $OUT/policy_b/policy_latest.* $KEEP/policy_b/
+  keep policy_b
 fi
 if [ -n "$LIFT_PID" ]; then
   wait $LIFT_PID; echo '== lifting'; tail -15 /tmp/lift.log; (echo '== lifting'; cat /tmp/lift.log) >> $OUT/log.txt
