@@ -287,3 +287,23 @@ def test_source_validation_and_resample():
         SourceMotion("s", ("a", "b"), np.array([-1, 1]), pos, fps=4.0)
     with pytest.raises(ValueError, match="positions must be"):
         SourceMotion("s", ("a", "b"), np.array([-1, 0]), pos[:, :1], fps=4.0)
+
+
+def test_resample_rotations_is_scipys_slerp_for_every_joint_at_once():
+    from scipy.spatial.transform import Rotation, Slerp
+
+    from mjxmocap.motion.source import resample_rotations
+
+    rng = np.random.default_rng(7)
+    t_n, joints = 12, 5
+    rm = Rotation.random(t_n * joints, random_state=3).as_matrix().reshape(t_n, joints, 3, 3)
+    rm[4] = rm[3]  # a held pose: the near-identical branch
+    times = np.cumsum(rng.uniform(0.05, 0.3, t_n))
+    new = np.concatenate([rng.uniform(times[0] - 1, times[-1] + 1, 40), times])  # past both ends too
+    out = resample_rotations(times, rm, new)
+    clipped = np.clip(new, times[0], times[-1])
+    for j in range(joints):  # the reference: scipy's Slerp, one joint at a time
+        ref = Slerp(times, Rotation.from_matrix(rm[:, j]))(clipped).as_matrix()
+        np.testing.assert_allclose(out[:, j], ref, atol=1e-9)
+    with pytest.raises(ValueError, match="increasing"):
+        resample_rotations(times[::-1], rm, new)

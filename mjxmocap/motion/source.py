@@ -23,7 +23,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 # Axis changes from source world frames to ours, as rotation matrices W with
 # v_ours = W @ v_source (all proper rotations, det = +1).
@@ -147,11 +147,28 @@ def resample_linear(times: np.ndarray, values: np.ndarray, new_times: np.ndarray
 def resample_rotations(times: np.ndarray, rotmats: np.ndarray, new_times: np.ndarray) -> np.ndarray:
     """Slerp of rotations [T, J, 3, 3] given at increasing times [T] -> [T', J, 3, 3]."""
     t, j = rotmats.shape[:2]
+    if t < 2:
+        raise ValueError("resample: rotations need at least 2 frames")
+    if np.any(np.diff(times) <= 0):
+        raise ValueError("resample: times must be strictly increasing")
     new_times = np.clip(new_times, times[0], times[-1])
-    out = np.empty((len(new_times), j, 3, 3))
-    for i in range(j):
-        out[:, i] = Slerp(times, Rotation.from_matrix(rotmats[:, i]))(new_times).as_matrix()
-    return out
+    # All joints at once (scipy's Slerp takes one sequence at a time): shortest-arc quaternion
+    # slerp between the two frames around each new time, what Slerp computes.
+    q = Rotation.from_matrix(np.asarray(rotmats, np.float64).reshape(-1, 3, 3)).as_quat().reshape(t, j, 4)
+    idx = np.clip(np.searchsorted(times, new_times, side="right") - 1, 0, t - 2)
+    w = ((new_times - times[idx]) / (times[idx + 1] - times[idx]))[:, None, None]
+    q0, q1 = q[idx], q[idx + 1]
+    dot = np.sum(q0 * q1, -1, keepdims=True)
+    q1 = np.where(dot < 0, -q1, q1)
+    theta = np.arccos(np.clip(np.abs(dot), 0.0, 1.0))
+    sin = np.sin(theta)
+    near = sin < 1e-9  # (almost) the same rotation: linear weights
+    safe = np.where(near, 1.0, sin)
+    a = np.where(near, 1.0 - w, np.sin((1.0 - w) * theta) / safe)
+    b = np.where(near, w, np.sin(w * theta) / safe)
+    out = a * q0 + b * q1
+    out /= np.linalg.norm(out, axis=-1, keepdims=True)
+    return Rotation.from_quat(out.reshape(-1, 4)).as_matrix().reshape(len(new_times), j, 3, 3)
 
 
 def resample_source(src: SourceMotion, fps: float) -> SourceMotion:
