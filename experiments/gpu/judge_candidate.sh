@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Judge a candidate tracking policy on the CPU before it is shipped, with the
+# figures every shipped policy is compared on (docs/MEASUREMENTS.md,
+# "Tracking evaluation, every policy" and "Tempo"):
+#   bash experiments/gpu/judge_candidate.sh POLICY.msgpack OUTDIR [SEEDS]
+# 1. the tracking evaluation on MuJoCo C, train and held-out splits, 300 frames;
+# 2. the tempo test: the same at 0.8x and 1.25x (physics.evaluate --speed);
+# 3. the capture on the 8 held-out bank clips, full mode, MuJoCo C, one run per
+#    seed (default 0 1 2 3), which evaluate's JSONs compare seed by seed;
+# 4. the demo clip, with and without make demo's --calib, one run per seed,
+#    from the detections in demo_out/detections.npz (make demo writes them).
+# Each step writes its JSON into OUTDIR; run the shipped policy through the
+# same script (or take its committed files) for the other side of the A/B.
+set -eu
+P=$1
+OUT=$2
+SEEDS=${3:-0 1 2 3}
+export XLA_FLAGS=${XLA_FLAGS:---xla_cpu_enable_concurrency_optimized_scheduler=false} PYTHONUNBUFFERED=1
+PY=${PY:-python}
+mkdir -p "$OUT"
+for V in 1 0.8 1.25; do
+  echo "== tracking, MuJoCo C, speed $V ($(date -u +%H:%M:%S))"
+  $PY -m mjxmocap.physics.evaluate --policy "$P" --splits train,heldout --max-frames 300 --physics mujoco_c \
+    --speed $V --out "$OUT/policy_eval_mujoco_c_speed$V.json" | tail -4
+done
+for S in $SEEDS; do
+  echo "== capture, seed $S ($(date -u +%H:%M:%S))"
+  $PY -m mjxmocap.evaluate --modes full --seed $S --physics mujoco_c --policy "$P" --out "$OUT/capture_s$S.json" | grep -E "^full"
+done
+if [ -f demo_out/detections.npz ]; then
+  for S in $SEEDS; do
+    echo "== demo clip, seed $S ($(date -u +%H:%M:%S))"
+    for D in demo calib; do mkdir -p "$OUT/${D}_s$S"; cp demo_out/detections.npz "$OUT/${D}_s$S/"; done
+    $PY -m mjxmocap.infer --video assets/video/sports2d_demo.mp4 --out "$OUT/demo_s$S" --seed $S --policy "$P" \
+      --reuse-detections --no-render --no-overlay --quiet
+    $PY -m mjxmocap.infer --video assets/video/sports2d_demo.mp4 --calib assets/video/sports2d_demo_calib.toml \
+      --out "$OUT/calib_s$S" --seed $S --policy "$P" --reuse-detections --no-render --no-overlay --quiet
+  done
+else
+  echo "(no demo_out/detections.npz: run make demo once for the demo-clip rows)"
+fi
+echo "done ($(date -u +%H:%M:%S))"
