@@ -141,6 +141,7 @@ def run(args, log=print) -> dict:
     from mjxmocap.body import rotations as rot
     from mjxmocap.capture import pipeline as P
     from mjxmocap.capture import world
+    from mjxmocap.physics import cphysics
     from mjxmocap.video import detect as vdet
     from mjxmocap.video import io as vio
     from mjxmocap.vision import features as feat
@@ -283,11 +284,17 @@ def run(args, log=print) -> dict:
     with stage("compile capture", timings, log):
         exe = compiled("capture", capture_fn, inputs, nw, len(segs))
     with stage("capture (physics-guided diffusion)", timings, log):
-        out = jax.block_until_ready(exe(*inputs))
+        # MuJoCo's own warnings (a humanoid that diverges) are counted, not printed one per env and
+        # step, nor logged to MUJOCO_LOG.TXT in the user's folder; summary.json keeps the count
+        with cphysics.collect_warnings() as warned:
+            out = jax.block_until_ready(exe(*inputs))
         n_win = sum(P.num_windows(b - a, W, S) for a, b in segs)
         log(f"  {n_win} windows (padded to {kpw.shape[0]} x {kpw.shape[1]}) of {W} frames, mode {cfg.mode}, "
             f"T = {cfg.num_steps}, s = {cfg.physics_steps}, hypotheses {cfg.hypotheses}, "
             f"physics {P.resolve_physics(cfg.physics)}")
+    if warned:
+        warnings.append(cphysics.warnings_line(warned))
+        log(f"  warning: {warnings[-1]}")
     o, seen30 = P.unsegment({k: np.asarray(v) for k, v in out.items()}, segs, T, S)
     eased30 = np.zeros(T, bool)
     if int(cfg.ease_frames) > 0:

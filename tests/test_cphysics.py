@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
+from mujoco import rollout
 
 from mjxmocap.body import humanoid as hu
 from mjxmocap.physics import cphysics, train
@@ -181,3 +182,27 @@ def test_capture_tracker_on_mjx_and_mujoco_c_alike(shipped):
     for t, t2, n in ((a, a2, an), (c, c2, cn)):  # the carried start: window 0's state at its frame S
         np.testing.assert_allclose(t2.qpos[:, 0], n[0].qpos[[0, 0]], atol=1e-6)
         np.testing.assert_allclose(t2.body_pos[:, 0], t.body_pos[[0, 0], S], atol=1e-5)
+
+
+def test_collect_warnings_counts_divergence_silently(tmp_path, monkeypatch, capfd):
+    """A diverging state inside the block is counted by kind, from the stepper's worker threads too,
+    with nothing on stderr and no MUJOCO_LOG.TXT in the working folder; the handler is restored."""
+    xml = '<mujoco><worldbody><body><freejoint/><geom size="0.1"/></body></worldbody></mujoco>'
+    m = mujoco.MjModel.from_xml_string(xml)
+    monkeypatch.chdir(tmp_path)
+    before = mujoco.get_mju_user_warning()
+    datas = [mujoco.MjData(m) for _ in range(2)]
+    state = np.zeros((4, mujoco.mj_stateSize(m, mujoco.mjtState.mjSTATE_FULLPHYSICS)))
+    state[:, 4] = 1.0  # quaternion w (the state starts with time, then qpos)
+    state[:2, 8:14] = 1e30  # two of four diverge
+    with cphysics.collect_warnings() as warned:
+        with rollout.Rollout(nthread=2) as pool:
+            pool.rollout([m] * 4, datas, state, nstep=3)
+    assert sum(warned.values()) >= 2
+    assert all(k.startswith("Nan, Inf or huge value in") for k in warned)
+    assert mujoco.get_mju_user_warning() is before
+    assert "unstable" not in capfd.readouterr().err
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+    line = cphysics.warnings_line(warned)
+    assert line.startswith(f"MuJoCo warned {sum(warned.values())} times (") and "qpos0" in line
+    assert cphysics.warnings_line(type(warned)()) == ""

@@ -38,7 +38,11 @@ Differences from the MJX path, all small and documented:
 
 from __future__ import annotations
 
+import collections
+import contextlib
 import os
+import threading
+from collections.abc import Iterator
 
 import jax
 import jax.numpy as jnp
@@ -105,6 +109,43 @@ def with_step_sensors(model: mujoco.MjModel, xml: str, contact_geoms=(), floor_g
     if (m.nq, m.nv, m.nu, m.nbody, m.ngeom) != (model.nq, model.nv, model.nu, model.nbody, model.ngeom):
         raise ValueError("the XML does not compile to the given model")
     return m
+
+
+@contextlib.contextmanager
+def collect_warnings() -> Iterator[collections.Counter]:
+    """Count MuJoCo's warnings for the block instead of printing each one.
+
+    MuJoCo's default handler prints every warning to stderr and appends it
+    to ``MUJOCO_LOG.TXT`` in the current directory: a clip whose reference
+    makes the humanoid diverge (``Nan, Inf or huge value in QACC``; the C
+    state is then reset to qpos0, see the module doc) would print one line
+    per env and step and leave a log file in the user's folder. Inside the
+    block they are counted by kind (the message up to " at " / " Time ="),
+    from the rollout's worker threads too; the previous handler is restored
+    on exit. Yields the Counter, filled as warnings arrive.
+    """
+    counts: collections.Counter = collections.Counter()
+    lock = threading.Lock()
+
+    def on_warning(msg: str) -> None:
+        kind = msg.split(" at ")[0].split(" Time =")[0].strip()
+        with lock:
+            counts[kind] += 1
+
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(on_warning)
+    try:
+        yield counts
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+def warnings_line(counts: collections.Counter) -> str:
+    """One line for a user: how many of each MuJoCo warning (empty when none)."""
+    if not counts:
+        return ""
+    kinds = "; ".join(f"{n} x {k}" for k, n in counts.most_common())
+    return f"MuJoCo warned {sum(counts.values())} times ({kinds}); a diverged state is reset to the model's qpos0"
 
 
 def default_threads() -> int:

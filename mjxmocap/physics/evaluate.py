@@ -34,6 +34,7 @@ import numpy as np
 
 from mjxmocap.body import humanoid as hu
 from mjxmocap.eval import metrics as M
+from mjxmocap.physics import cphysics
 from mjxmocap.physics import env as envlib
 from mjxmocap.physics import reference as reflib
 from mjxmocap.physics import train as trainlib
@@ -253,11 +254,15 @@ def main(argv=None):
     if a.out is None:
         a.out = os.path.join(REPO, "experiments", "results", f"policy_eval{'_pd_only' if a.pd_only else ''}.json")
     try:
-        res = evaluate(a.policy, tuple(a.splits.split(",")), a.max_frames, pd_only=a.pd_only, physics=a.physics,
-                       ground_feet=a.ground_feet, cut_unsupported=a.cut_unsupported, speed=a.speed)  # fmt: skip
+        with cphysics.collect_warnings() as warned:
+            res = evaluate(a.policy, tuple(a.splits.split(",")), a.max_frames, pd_only=a.pd_only, physics=a.physics,
+                           ground_feet=a.ground_feet, cut_unsupported=a.cut_unsupported, speed=a.speed)  # fmt: skip
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    res["mujoco_warnings"] = dict(warned)
+    if warned:
+        print(cphysics.warnings_line(warned) + " (the 0.25 m rule then ends that episode)")
     args = argv if argv is not None else sys.argv[1:]
     res["command"] = " ".join(["python -m mjxmocap.physics.evaluate", *args])
     os.makedirs(os.path.dirname(a.out), exist_ok=True)
