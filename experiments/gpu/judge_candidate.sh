@@ -9,8 +9,12 @@
 #    seed (default 0 1 2 3), which evaluate's JSONs compare seed by seed;
 # 4. the demo clip, with and without make demo's --calib, one run per seed,
 #    from the detections in demo_out/detections.npz (make demo writes them).
-# Each step writes its JSON into OUTDIR; run the shipped policy through the
-# same script (or take its committed files) for the other side of the A/B.
+# Each step writes its JSON into OUTDIR. Run the shipped policy through the
+# same script on the same machine for the other side of the A/B (results move
+# across CPUs: docs/MEASUREMENTS.md, "make demo on another CPU"), then
+#   python -m experiments.compare_judged runs/judge_shipped OUTDIR --names shipped,candidate --out JSON
+# prints B / A for every figure (capture and demo seed by seed).
+# Checked on the shipped policy with seed 0 (2026-12-22, 2-core CPU, 11 min).
 set -eu
 P=$1
 OUT=$2

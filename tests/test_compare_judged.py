@@ -1,0 +1,48 @@
+"""The judge-folder comparison reads only the files judge_candidate.sh writes (no physics, no jax)."""
+
+import json
+
+import pytest
+
+from experiments import compare_judged as cj
+
+
+def _folder(root, name, frames, mpjpe_by_seed, demo_success):
+    d = root / name
+    d.mkdir()
+    o = {"success_rate": 0.125, "mean_frames_before_failure": frames, "mean_body_error_mm": 128.0}
+    (d / "policy_eval_mujoco_c_speed1.json").write_text(json.dumps({"splits": {"heldout_clean": {"overall": o}}}))
+    for s, m in mpjpe_by_seed.items():
+        sim = {"mpjpe_mm": m, "pa_mpjpe_mm": 67.0, "success_frames": 0.93}
+        (d / f"capture_s{s}.json").write_text(json.dumps({"modes": {"full": {"overall": {"sim": sim, "kin": {}}}}}))
+    (d / "calib_s0").mkdir()
+    (d / "calib_s0" / "summary.json").write_text(json.dumps({"quality": {"success_share": demo_success}}))
+    return str(d)
+
+
+def test_ratios_seed_by_seed(tmp_path):
+    a = _folder(tmp_path, "a", 50.0, {0: 100.0, 1: 110.0, 2: 120.0}, 0.9)
+    b = _folder(tmp_path, "b", 60.0, {0: 90.0, 1: 121.0, 3: 1.0}, 0.95)  # seed 3 has no partner: left out
+    res = cj.compare(cj.read_judged(a), cj.read_judged(b))
+    m = res["capture"]["mpjpe_mm"]
+    assert m["seeds"] == ["0", "1"] and m["b_lower_on"] == 1
+    assert m["ratio_mean"] == pytest.approx((0.9 + 1.1) / 2)
+    assert res["capture"]["success_frames"]["higher_is_better"] is True
+    t = res["tracking"]["heldout_clean@1x"]["mean_frames_before_failure"]
+    assert t["ratio"] == pytest.approx(1.2) and t["higher_is_better"]
+    assert res["calib"]["success_share"]["ratio_mean"] == pytest.approx(0.95 / 0.9)
+    assert res["demo"] == {}
+
+
+def test_cli_writes_json_and_rejects_bad_folders(tmp_path, capsys):
+    a = _folder(tmp_path, "a", 50.0, {0: 100.0}, 0.9)
+    b = _folder(tmp_path, "b", 55.0, {0: 95.0}, 0.9)
+    out = tmp_path / "ab.json"
+    assert cj.main([a, b, "--names", "shipped,candidate", "--out", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["b"]["name"] == "candidate" and doc["comparison"]["capture"]["mpjpe_mm"]["ratio_mean"] == 0.95
+    (tmp_path / "empty").mkdir()
+    assert cj.main([a, str(tmp_path / "empty")]) == 2
+    assert cj.main([a, str(tmp_path / "missing")]) == 2
+    assert cj.main([a, b, "--names", "one"]) == 2
+    assert "error:" in capsys.readouterr().err
