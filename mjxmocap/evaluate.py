@@ -56,6 +56,7 @@ from mjxmocap.camera import camera_to_world  # noqa: E402
 from mjxmocap.capture import pipeline as P  # noqa: E402
 from mjxmocap.config import EASE_SIDES  # noqa: E402
 from mjxmocap.eval import metrics as M  # noqa: E402
+from mjxmocap.physics import cphysics  # noqa: E402
 from mjxmocap.vision import features as feat  # noqa: E402
 
 REPO = P.REPO
@@ -344,14 +345,18 @@ def main(argv=None) -> int:
     print(f"{len(clips)} clips, {sum(len(c['kp2d']) for c in clips)} frames; "
           f"{mesh.devices.size} x {jax.devices()[0].device_kind}; physics {engine}")
     results = {}
-    for mode in modes:
-        cfg = P.default_config().copy_and_resolve_references()
-        cfg.mode, cfg.num_steps, cfg.physics_steps = mode, a.steps, a.physics_steps
-        cfg.hypotheses, cfg.smooth_sigma, cfg.fail_distance = a.hypotheses, a.smooth, a.reset_distance
-        cfg.physics, cfg.blend_seams, cfg.ease_frames = engine, not a.no_blend_seams, a.ease_resets
-        cfg.ease_side = a.ease_side
-        results[mode] = evaluate_mode(models, params, clips, cfg, a.batch, a.seed, mesh=mesh, end_padding=a.end_padding)
+    with cphysics.collect_warnings() as warned:  # a diverging humanoid: counted, not one line per env and step
+        for mode in modes:
+            cfg = P.default_config().copy_and_resolve_references()
+            cfg.mode, cfg.num_steps, cfg.physics_steps = mode, a.steps, a.physics_steps
+            cfg.hypotheses, cfg.smooth_sigma, cfg.fail_distance = a.hypotheses, a.smooth, a.reset_distance
+            cfg.physics, cfg.blend_seams, cfg.ease_frames = engine, not a.no_blend_seams, a.ease_resets
+            cfg.ease_side = a.ease_side
+            results[mode] = evaluate_mode(models, params, clips, cfg, a.batch, a.seed, mesh=mesh,
+                                          end_padding=a.end_padding)  # fmt: skip
     print(format_table(results))
+    if warned:
+        print(cphysics.warnings_line(warned))
     out = a.out or os.path.join(REPO, "experiments", "results", f"capture_eval_{a.dataset}.json")
     doc = {"command": " ".join(["python -m mjxmocap.evaluate", *(argv if argv is not None else sys.argv[1:])]),
            "device": str(jax.devices()[0].device_kind), "devices": int(mesh.devices.size),
@@ -363,7 +368,7 @@ def main(argv=None) -> int:
            "helper_forces": "none", "physics": engine, "steps": a.steps, "physics_steps": a.physics_steps,
            "hypotheses": a.hypotheses, "smooth_sigma": a.smooth, "reset_distance_m": a.reset_distance,
            "blend_seams": not a.no_blend_seams, "ease_frames": a.ease_resets, "ease_side": a.ease_side,
-           "end_padding": a.end_padding,
+           "end_padding": a.end_padding, "mujoco_warnings": dict(warned),
            "modes": results}  # fmt: skip
     os.makedirs(os.path.dirname(out), exist_ok=True)
     with open(out, "w") as f:
