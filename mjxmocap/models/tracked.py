@@ -160,6 +160,7 @@ def main(argv=None) -> int:
     ap.add_argument("--policy")
     a = ap.parse_args(argv)
     from mjxmocap.capture import pipeline as P
+    from mjxmocap.physics import cphysics
 
     parallel.initialize_distributed()
     try:
@@ -167,12 +168,16 @@ def main(argv=None) -> int:
         for k in ("vae", "denoiser", "policy"):
             paths[k] = getattr(a, k) or paths[k]
         models, params = P.load_models(paths["vae"], paths["denoiser"], paths["policy"])
-        d = build(models, params, split=a.split, segment_frames=a.segment_frames,
-                  segments_per_clip=a.segments_per_clip, batch=a.batch, seed=a.seed, mode=a.mode,
-                  mirror=a.mirror, max_clips=a.max_clips, mesh=parallel.batch_mesh(a.devices or None))  # fmt: skip
+        with cphysics.collect_warnings() as warned:  # counted, not one MuJoCo line per env and step
+            d = build(models, params, split=a.split, segment_frames=a.segment_frames,
+                      segments_per_clip=a.segments_per_clip, batch=a.batch, seed=a.seed, mode=a.mode,
+                      mirror=a.mirror, max_clips=a.max_clips, mesh=parallel.batch_mesh(a.devices or None))  # fmt: skip
     except (ValueError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    if warned:
+        print(cphysics.warnings_line(warned))
+        d["info"]["mujoco_warnings"] = dict(warned)
     save(a.out, d)
     print(f"wrote {a.out}: {d['info']['windows']} windows, tracking held on {100 * d['info']['success_frames']:.1f}% "
           "of frames")  # fmt: skip

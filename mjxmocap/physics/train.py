@@ -483,7 +483,13 @@ def main(argv=None):
     except (ValueError, KeyError, AttributeError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    train(cfg, a.out, a.resume, value_from=a.value_from)
+    from mjxmocap.physics import cphysics
+
+    # env.physics=mujoco_c: a diverging env is counted, not one MuJoCo line per env and step
+    with cphysics.collect_warnings() as warned:
+        train(cfg, a.out, a.resume, value_from=a.value_from)
+    if warned:
+        print(cphysics.warnings_line(warned))
     return 0
 
 
