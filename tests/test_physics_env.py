@@ -41,6 +41,25 @@ def test_reward_perfect_tracking_scores_the_maximum():
     # (arccos is clipped at 1 - 1e-6, so a perfect rotation reads 1.4e-3 rad.)
     np.testing.assert_allclose(r, w.w_pos + w.w_rot + w.w_vel + w.w_angvel, rtol=1e-4)
     assert float(jnp.max(dist)) == 0.0
+    assert w.w_root == 0.0 and float(terms["r_root"]) == 0.0  # off by default: the shipped reward
+
+
+def test_root_drift_term_charges_horizontal_root_distance_only():
+    w = envlib.default_config().reward.copy_and_resolve_references()
+    w.w_root = 0.1
+    pos, rot = _bodies()
+    vel = jnp.zeros((24, 3))
+    best, terms, _ = envlib.tracking_reward(w, 30.0, pos, rot, pos, rot, pos, rot, vel, vel, 0.0)
+    np.testing.assert_allclose(best, w.w_pos + w.w_rot + w.w_vel + w.w_angvel + 0.1, rtol=1e-4)
+    sideways = pos.at[0, 1].add(0.1)  # the pelvis 10 cm to the side
+    _, t_side, _ = envlib.tracking_reward(w, 30.0, sideways, rot, sideways, rot, pos, rot, vel, vel, 0.0)
+    np.testing.assert_allclose(t_side["r_root"], 0.1 * np.exp(-10.0 * 0.01), rtol=1e-5)
+    lower = pos.at[0, 2].add(-0.1)  # lower, not away: the position term's business
+    _, t_low, _ = envlib.tracking_reward(w, 30.0, lower, rot, lower, rot, pos, rot, vel, vel, 0.0)
+    np.testing.assert_allclose(t_low["r_root"], 0.1, rtol=1e-5)
+    limb = pos.at[5, :2].add(0.1)  # another body off: the root term does not move
+    _, t_limb, _ = envlib.tracking_reward(w, 30.0, limb, rot, limb, rot, pos, rot, vel, vel, 0.0)
+    np.testing.assert_allclose(t_limb["r_root"], 0.1, rtol=1e-5)
 
 
 def test_reward_falls_with_error_and_power():

@@ -136,3 +136,20 @@ def test_value_from_takes_normaliser_and_critic_from_another_checkpoint(tmp_path
         train.restore_params(cfg, 5, 3, pa, value_from=str(tmp_path / "ship.msgpack"))
     config = str(Path(__file__).parent.parent / "experiments" / "train_policy_cpu.py")
     assert train.main(["--config", config, "--resume", pa, "--value-from", str(tmp_path / "ship.msgpack")]) == 2
+
+
+def test_every_experiments_config_loads_locked():
+    """Each experiments/*.py config builds (a typo'd key fails here, not on a GPU) and is locked."""
+    from mjxmocap.config import load_config_file
+
+    files = [p for p in sorted((Path(__file__).parent.parent / "experiments").glob("*.py"))
+             if "def get_config" in p.read_text()]  # fmt: skip
+    assert len(files) >= 10
+    for p in files:
+        c = load_config_file(str(p))
+        assert c.is_locked, p.name
+        with pytest.raises(AttributeError):
+            c.no_such_key = 1
+    root = load_config_file(str(Path(__file__).parent.parent / "experiments" / "train_policy_gpu_speeds_root.py"))
+    assert root.env.reward.w_root == 0.1 and tuple(root.data.speeds) == (0.8, 1.0, 1.25)
+    assert train.default_config().env.reward.w_root == 0.0

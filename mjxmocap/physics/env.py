@@ -51,6 +51,14 @@ def default_config() -> ConfigDict:
     c.reward.w_rot, c.reward.k_rot = 0.3, 10.0
     c.reward.w_vel, c.reward.k_vel = 0.1, 0.1
     c.reward.w_angvel, c.reward.k_angvel = 0.1, 0.1
+    # Root drift (off by default; the shipped policy trained without it): the
+    # pelvis's horizontal distance to the reference's, err_root (m^2), a term
+    # of its own because the body mean dilutes it 24-fold. The shipped policy
+    # loses held-out clips by drifting away from the reference's root (190 mm
+    # off, median, when it fails: docs/MEASUREMENTS.md, "How it loses a
+    # clip"); DeepMimic's centre-of-mass term has w 0.1, k 10 (exp(-10 err) =
+    # 0.9 at 10 cm). A non-zero w_root raises the maximum reward by w_root.
+    c.reward.w_root, c.reward.k_root = 0.0, 10.0
     # Power penalty (ProtoMotions' 1e-5 / W): discourages shaking without
     # forbidding the bursts a jump needs.
     c.reward.w_power = 1e-5
@@ -90,7 +98,8 @@ def tracking_reward(w: ConfigDict, fps: float, pos0, rot0, pos1, rot1, ref_pos, 
     pos/rot 0 and 1: simulated bodies [24, 3] / [24, 3, 3] before and after
     the step; ref_*: the clean reference after the step (velocities over the
     step). Returns (reward, per-term dict, per-body distance [24]). Perfect
-    tracking with zero power scores w_pos + w_rot + w_vel + w_angvel.
+    tracking with zero power scores w_pos + w_rot + w_vel + w_angvel + w_root.
+    Body 0 is the root (pelvis).
     """
     dp = pos1 - ref_pos
     dist = jnp.linalg.norm(dp, axis=-1)
@@ -105,13 +114,14 @@ def tracking_reward(w: ConfigDict, fps: float, pos0, rot0, pos1, rot1, ref_pos, 
         "r_rot": w.w_rot * jnp.exp(-w.k_rot * err_rot),
         "r_vel": w.w_vel * jnp.exp(-w.k_vel * err_vel),
         "r_angvel": w.w_angvel * jnp.exp(-w.k_angvel * err_angvel),
+        "r_root": w.w_root * jnp.exp(-w.k_root * jnp.sum(dp[0, :2] ** 2)),
     }
     return sum(terms.values()) - w.w_power * power, terms, dist
 
 
 # Every key of State.metrics (reset fills them with zeros; step sets them all).
 # The capture's tracker builds its States with the same keys.
-METRIC_KEYS = ("r_pos", "r_rot", "r_vel", "r_angvel", "power", "slide", "sink", "mean_err", "max_err")
+METRIC_KEYS = ("r_pos", "r_rot", "r_vel", "r_angvel", "r_root", "power", "slide", "sink", "mean_err", "max_err")
 
 
 def foot_penalty(w: ConfigDict, foot0, foot1, ref_foot0, ref_foot1, sole):
