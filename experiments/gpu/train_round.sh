@@ -23,8 +23,10 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
 unset MUJOCO_GL
 export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1
 export JAX_COMPILATION_CACHE_DIR=/tmp/jc JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=5
-# XLA_EXTRA: more XLA flags for every trainer of the round, e.g. XLA_EXTRA=--xla_gpu_autotune_level=0
-# (no GEMM autotuning at compile time: a cold round spends ~263 s compiling before its first update)
+# XLA_EXTRA: more XLA flags for every trainer of the round. Tried once: --xla_gpu_autotune_level=0
+# (no GEMM autotuning) did not shorten the cold compile (254 s to the first 2 M steps against 197 s
+# on an H100 before) and training ran at 15.5 k env steps/s against 36 k (2026-12-22; the round
+# also had the 330-clip speeds reference): leave it unset.
 [ -n "${XLA_EXTRA:-}" ] && export XLA_FLAGS="${XLA_FLAGS:-} $XLA_EXTRA" && echo "XLA_FLAGS=$XLA_FLAGS"
 IN=gpu_in
 [ -f $IN/jc.tgz ] && tar xzf $IN/jc.tgz -C /tmp
