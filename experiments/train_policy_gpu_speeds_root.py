@@ -13,6 +13,11 @@ equal steps against the speeds recipe alone:
     RESUME_FROM=assets/policy/training_state.msgpack LIFT=0 JC=0 MEM_AB=0.42 \
         CONFIG=experiments/train_policy_gpu_speeds.py \
         CONFIG_B=experiments/train_policy_gpu_speeds_root.py bash experiments/gpu/train_round.sh 530
+
+Checked on the 2-core CPU (env.physics=mujoco_c, ppo.num_envs=16): it resumes
+the committed training state and trains, the term scoring 0.094 per step.
+The two trainers' memory fit side by side (MEM_AB=0.42) is not yet checked
+on a GPU.
 """
 
 import os
