@@ -41,6 +41,7 @@ import numpy as np  # noqa: E402
 
 from mjxmocap.body import humanoid as hu  # noqa: E402
 from mjxmocap.body import skeleton as sk  # noqa: E402
+from mjxmocap.physics import cphysics  # noqa: E402
 from mjxmocap.physics import env as envlib  # noqa: E402
 from mjxmocap.physics import evaluate as ev  # noqa: E402
 from mjxmocap.physics import reference as reflib  # noqa: E402
@@ -107,6 +108,7 @@ def analyse(policy_path: str, splits=("train", "heldout"), max_frames: int = 300
     for split in splits:
         d = cfg.copy_and_resolve_references()
         d.data.split, d.data.mirror, d.data.max_clips = split, False, 0
+        d.data.speeds = (1.0,)  # as recorded, whatever tempos the policy trained on (data.speeds)
         clips, infos = trainlib.load_clips(d)
         if max_frames:
             clips = [(r[:max_frames], m[:max_frames]) for r, m in clips]
@@ -116,7 +118,10 @@ def analyse(policy_path: str, splits=("train", "heldout"), max_frames: int = 300
         env = envlib.TrackingEnv(ref, e, spec)
         t0 = time.time()
         run = ev.make_rollout(env, policy, int(np.max(np.asarray(ref.clip_len))) - 1)
-        pos, _, frame = (np.asarray(x) for x in jax.block_until_ready(run(0.0, 0)))
+        with cphysics.collect_warnings() as warned:  # a diverging clip: counted, not a line per step
+            pos, _, frame = (np.asarray(x) for x in jax.block_until_ready(run(0.0, 0)))
+        if warned:
+            log(f"{split}: " + cphysics.warnings_line(warned))
         R, V = np.asarray(ref.body_pos), np.asarray(ref.body_vel)
         rows = []
         for c, info in enumerate(infos):
@@ -130,7 +135,7 @@ def analyse(policy_path: str, splits=("train", "heldout"), max_frames: int = 300
                 row[key] = failure_state(p, r, rv, int(idx[0])) if len(idx) else None
             rows.append(row)
         res["splits"][split] = {"clips": rows, "at_term": _summary(rows, "term"), "at_fail": _summary(rows, "fail"),
-                                "wall_s": time.time() - t0}  # fmt: skip
+                                "wall_s": time.time() - t0, "mujoco_warnings": dict(warned)}  # fmt: skip
         s = res["splits"][split]["at_term"]
         if s["clips"]:
             log(f"{split}: {len(rows)} clips; past {term} m at frame {s['frame']['median']:.0f} (median): "

@@ -1,6 +1,7 @@
 """physics.evaluate: the success rule on hand-made rollouts, and the CLI end to end."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -109,3 +110,21 @@ def test_policies_from_before_grounding_load_as_they_were_trained(tmp_path):
             meta["config"]["data"]["max_unsupported_s"] = saved
         (tmp_path / "p.json").write_text(json.dumps(meta))
         assert ev.load_policy(str(tmp_path / "p.msgpack"))[0].data.max_unsupported_s == want, saved
+
+
+def test_policy_failures_tracks_clips_as_recorded_for_a_speeds_trained_policy(tmp_path):
+    """A policy trained with data.speeds is analysed on the clips as recorded, not on its retimed copies."""
+    import shutil
+
+    from experiments import policy_failures as pf
+
+    src = os.path.splitext(ev.DEFAULT_POLICY)[0]
+    shutil.copy(src + ".msgpack", tmp_path / "p.msgpack")
+    meta = json.loads(open(src + ".json").read())
+    meta["config"]["data"]["speeds"] = [0.8, 1.0, 1.25]
+    (tmp_path / "p.json").write_text(json.dumps(meta))
+    assert tuple(ev.load_policy(str(tmp_path / "p.msgpack"))[0].data.speeds) == (0.8, 1.0, 1.25)
+    res = pf.analyse(str(tmp_path / "p.msgpack"), ("heldout",), max_frames=8, log=lambda *a: None)
+    rows = res["splits"]["heldout"]["clips"]
+    assert len(rows) == 8 and not any("@x" in r["clip"] for r in rows)
+    assert all(r["steps"] == 7 for r in rows) and isinstance(res["splits"]["heldout"]["mujoco_warnings"], dict)
