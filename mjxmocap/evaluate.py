@@ -189,6 +189,13 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
 
         ease_fn = jax.jit(E.make_ease(models.spec, int(cfg.ease_frames), str(cfg.ease_side)))
         bodies_fn = jax.jit(E.make_bodies(models.spec))
+    lock_fn = None
+    if bool(cfg.foot_lock):  # planted feet held still (capture.footlock), scored as a user gets it
+        from mjxmocap.capture import ease as E
+        from mjxmocap.capture import footlock as FL
+
+        lock_fn = jax.jit(FL.make_foot_lock(models.spec, int(cfg.foot_lock_blend)))
+        bodies_fn = jax.jit(E.make_bodies(models.spec))
     for b0 in range(0, len(clips), batch):
         group = clips[b0 : b0 + batch]
         kp, cf, cams = _batch_inputs(group, W, S, end_padding)
@@ -214,6 +221,16 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
                 o["qpos"] = np.asarray(q)
                 o["joints"] = np.where(eased[:, None, None], j, o["joints"])
                 o["sole_height"] = np.where(eased[:, None], sole, o["sole_height"])
+            locked = np.zeros((T, 2), bool)
+            if lock_fn is not None:
+                jumps = E.reset_jumps(o["success"].astype(bool), np.ones(T, bool))
+                q, locked, _ = lock_fn(o["qpos"], o["contacts"].astype(bool), np.ones(T, bool), jumps)
+                q, locked = np.asarray(q), np.asarray(locked)
+                changed = np.any(q != o["qpos"], -1)
+                j, sole = (np.asarray(a) for a in bodies_fn(q))
+                o["qpos"] = q
+                o["joints"] = np.where(changed[:, None, None], j, o["joints"])
+                o["sole_height"] = np.where(changed[:, None], sole, o["sole_height"])
             cam = jax.tree.map(lambda a, i=i: a[i], cams)
             kin_cam, _ = feat.camera_joints(jnp.asarray(o["x_kin"]), off)
             kin_w = np.asarray(camera_to_world(cam, kin_cam))
@@ -233,6 +250,7 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
             e_s_tracked = M.speed_error(jnp.asarray(sim_w), jnp.asarray(c["gt"]), jnp.asarray(ok))[0]
             row["sim"].update(success_clips=float(ok.all()), success_frames=float(ok.mean()),
                               eased_frames=float(eased.mean()),
+                              foot_locked_frames=float(locked.any(-1).mean()),
                               e_s_tracked_mm=float(e_s_tracked),
                               penetration_mm=float(1000 * np.maximum(-sole, 0).mean()),
                               floating_mm=float(1000 * np.maximum(sole[o["contacts"].any(-1)], 0).mean())
@@ -283,6 +301,10 @@ def main(argv=None) -> int:
                     help="frames over which the output is eased across each reset jump (capture.ease; 0 = off)")
     ap.add_argument("--ease-side", default=P.default_config().ease_side, choices=EASE_SIDES,
                     help="with --ease-resets: the frames before each jump carry the fading offset, or those after")
+    ap.add_argument("--foot-lock", action="store_true",
+                    help="hold planted feet still after the capture (capture.footlock; config.foot_lock)")
+    ap.add_argument("--foot-lock-blend", type=int, default=P.default_config().foot_lock_blend,
+                    help="with --foot-lock: frames over which each lock fades in and out")
     ap.add_argument("--end-padding", default="hold", choices=P.END_PADDING,
                     help="frames past a clip's end: its last frame held, or undetected (pipeline.window_batch)")
     ap.add_argument("--world", default="true", choices=("true", "estimated"),
@@ -315,6 +337,8 @@ def main(argv=None) -> int:
             raise ValueError(f"--smooth must be >= 0, got {a.smooth}")
         if a.ease_resets < 0:
             raise ValueError(f"--ease-resets must be >= 0 (frames), got {a.ease_resets}")
+        if a.foot_lock_blend < 0:
+            raise ValueError(f"--foot-lock-blend must be >= 0 (frames), got {a.foot_lock_blend}")
         if not a.reset_distance > 0:
             raise ValueError(f"--reset-distance must be > 0 (metres), got {a.reset_distance}")
         engine = P.resolve_physics(a.physics)
@@ -351,7 +375,7 @@ def main(argv=None) -> int:
             cfg.mode, cfg.num_steps, cfg.physics_steps = mode, a.steps, a.physics_steps
             cfg.hypotheses, cfg.smooth_sigma, cfg.fail_distance = a.hypotheses, a.smooth, a.reset_distance
             cfg.physics, cfg.blend_seams, cfg.ease_frames = engine, not a.no_blend_seams, a.ease_resets
-            cfg.ease_side = a.ease_side
+            cfg.ease_side, cfg.foot_lock, cfg.foot_lock_blend = a.ease_side, a.foot_lock, a.foot_lock_blend
             results[mode] = evaluate_mode(models, params, clips, cfg, a.batch, a.seed, mesh=mesh,
                                           end_padding=a.end_padding)  # fmt: skip
     print(format_table(results))
@@ -368,6 +392,7 @@ def main(argv=None) -> int:
            "helper_forces": "none", "physics": engine, "steps": a.steps, "physics_steps": a.physics_steps,
            "hypotheses": a.hypotheses, "smooth_sigma": a.smooth, "reset_distance_m": a.reset_distance,
            "blend_seams": not a.no_blend_seams, "ease_frames": a.ease_resets, "ease_side": a.ease_side,
+           "foot_lock": a.foot_lock, "foot_lock_blend": a.foot_lock_blend,
            "end_padding": a.end_padding, "mujoco_warnings": dict(warned),
            "modes": results}  # fmt: skip
     os.makedirs(os.path.dirname(out), exist_ok=True)

@@ -15,12 +15,14 @@ estimate's feet (``capture.world``; ``--calib-extrinsics`` uses the
 calibration's instead, which must then have z up and the floor at z = 0),
 the compiled physics-guided capture (``capture.pipeline``: one XLA program
 over all windows), optionally easing each reset jump out (``--ease-resets``,
-``capture.ease``), resampling back to the video's frame rate, and the
+``capture.ease``) and holding planted feet still (``--foot-lock``,
+``capture.footlock``), resampling back to the video's frame rate, and the
 outputs in ``--out``:
 
 - ``motion.npz``: joint rotations (AMASS/SMPL-style ``poses``, ``trans``,
   ``mocap_framerate``), 3D joints, per-frame success, contacts,
-  ``observed`` (the person detected) and ``eased`` (not simulated);
+  ``observed`` (the person detected), ``eased`` (not simulated) and
+  ``foot_locked`` (per foot, held still: not simulated);
 - ``motion.bvh``: Blender-ready (Y up, metres; tick "Update Scene FPS");
 - ``qpos.npy``: MuJoCo qpos of the humanoid (``mjxmocap.body.humanoid``);
 - ``overlay.mp4``: the video with the projected physics skeleton and the 2D;
@@ -177,6 +179,10 @@ def run(args, log=print) -> dict:
         cfg.ease_frames = args.ease_resets
     if args.ease_side is not None:
         cfg.ease_side = args.ease_side
+    if args.foot_lock:
+        cfg.foot_lock = True
+    if args.foot_lock_blend is not None:
+        cfg.foot_lock_blend = args.foot_lock_blend
     W, S = models.window, int(cfg.stride)
     capture_fn = P.make_capture(models, cfg)
     joints_fn = P.make_kinematic_joints(models)
@@ -310,6 +316,25 @@ def run(args, log=print) -> dict:
             o["joints"] = np.where(eased30[:, None, None], np.asarray(j), o["joints"])
             log(f"  {int(jumps.sum())} resets eased over {int(cfg.ease_frames)} frames {cfg.ease_side} each: "
                 f"{100 * eased30[seen30].mean():.1f} % of the frames are eased, not simulated")  # fmt: skip
+    locked30 = np.zeros((T, 2), bool)
+    if bool(cfg.foot_lock):
+        with stage("lock planted feet", timings, log):
+            from mjxmocap.capture import ease as E
+            from mjxmocap.capture import footlock as FL
+
+            jumps = E.reset_jumps(o["success"].astype(bool), seen30)
+            lock_fn = FL.make_foot_lock(models.spec, int(cfg.foot_lock_blend))
+            q, locked30, residual = jax.jit(lock_fn)(o["qpos"], o["contacts"].astype(bool), seen30, jumps)
+            q, locked30 = np.asarray(q), np.asarray(locked30)
+            any30 = locked30.any(-1)
+            changed = np.any(q != o["qpos"], -1)  # locked, or holding a locked frame's pose
+            j, _ = jax.jit(E.make_bodies(models.spec))(q)
+            o["qpos"] = q
+            o["joints"] = np.where(changed[:, None, None], np.asarray(j), o["joints"])
+            left = np.asarray(residual)[any30]
+            log(f"  {100 * any30[seen30].mean():.1f} % of the frames have a foot locked (not simulated there); "
+                f"left over where the legs could not reach: mean {1000 * left.mean() if left.size else 0:.1f} mm, "
+                f"max {1000 * left.max() if left.size else 0:.0f} mm")  # fmt: skip
 
     with stage("resample to video fps", timings, log):
         spec = models.spec
@@ -330,13 +355,15 @@ def run(args, log=print) -> dict:
         success, contacts = near(o["success"]).astype(bool), near(o["contacts"]).astype(bool)
         seen = near(seen30)
         eased = near(eased30)
+        foot_locked = near(locked30)
         frames = np.rint(np.asarray(det.frame_time) * info.fps).astype(int)
 
     fps = float(info.fps)
     shape = np.asarray(spec.shape)
     with stage("write motion", timings, log):
         export.write_motion_npz(os.path.join(args.out, "motion.npz"), rotmats, root, joints, shape, fps,
-                                success=success, contacts=contacts, observed=seen, eased=eased)  # fmt: skip
+                                success=success, contacts=contacts, observed=seen, eased=eased,
+                                foot_locked=foot_locked)  # fmt: skip
         export.write_bvh(os.path.join(args.out, "motion.bvh"), rotmats, root, shape, fps)
         export.write_qpos(os.path.join(args.out, "qpos.npy"), qpos)
         export.plot_summary(os.path.join(args.out, "plots.png"), joints, fps, contacts, success, shape=shape,
@@ -362,6 +389,7 @@ def run(args, log=print) -> dict:
         "detected_share": float(np.mean(det.detected)), "whole_body_in_image_share": whole_body,
         "success_rate": float(np.mean(success[seen])),
         "eased_share": float(np.mean(eased[seen])),
+        "foot_locked_share": float(np.mean(foot_locked.any(-1)[seen])),
         "observed_share": float(np.mean(seen)), "segments": segments,
         "quality": quality, "camera": {"intrinsics": cam_desc, **cam_info},
         "capture": {**cfg.to_dict(), "physics_engine": P.resolve_physics(cfg.physics), "windows": int(kpw.shape[1]),
@@ -408,6 +436,13 @@ def build_parser() -> argparse.ArgumentParser:
                     help="fade each reset jump out over this many frames after it (capture.ease; the eased "
                          "frames are then no longer simulated; 0 = the simulated motion as it is; default: the "
                          "capture config's ease_frames)")
+    ap.add_argument("--foot-lock", action="store_true",
+                    help="hold planted feet still after the capture, for animation: the legs are solved so that "
+                         "each stance's heel and toe stay put (capture.footlock; those frames are then not "
+                         "simulated, flagged foot_locked in motion.npz)")
+    ap.add_argument("--foot-lock-blend", type=int, default=None, metavar="FRAMES",
+                    help="with --foot-lock: frames over which each lock fades in and out (default: the capture "
+                         "config's foot_lock_blend, 3)")
     ap.add_argument("--ease-side", default=None, choices=EASE_SIDES,
                     help="with --ease-resets: the frames before each jump carry the fading offset, led into "
                          "the reset, or those after it (default: the capture config's ease_side, before)")
@@ -448,6 +483,8 @@ def main(argv=None) -> int:
             raise InputError(f"--hypotheses must be >= 1, got {args.hypotheses}")
         if args.smooth is not None and args.smooth < 0:
             raise InputError(f"--smooth must be >= 0, got {args.smooth}")
+        if args.foot_lock_blend is not None and args.foot_lock_blend < 0:
+            raise InputError(f"--foot-lock-blend must be >= 0 (frames), got {args.foot_lock_blend}")
         if args.ease_resets is not None and args.ease_resets < 0:
             raise InputError(f"--ease-resets must be >= 0 (frames), got {args.ease_resets}")
         if args.reset_distance is not None and not args.reset_distance > 0:

@@ -497,6 +497,118 @@ def test_keep_hypotheses_takes_every_leaf_from_the_kept_row():
     np.testing.assert_array_equal(np.asarray(best1), np.zeros(2 * H))
 
 
+# -- foot locking after the capture (capture.footlock) ---------------------------------
+def test_foot_lock_stances_and_gaps():
+    from mjxmocap.capture import footlock as FL
+
+    planted = np.array([1, 1, 0, 1, 1, 0, 0, 0, 1, 0, 1], bool)[:, None]
+    none = np.zeros(len(planted), bool)
+    seen = np.ones(len(planted), bool)
+    np.testing.assert_array_equal(np.asarray(FL.stances(planted, none))[:, 0], [1, 1, 0, 2, 2, 0, 0, 0, 3, 0, 4])
+    jump = none.copy()
+    jump[4] = True  # a reset inside a run starts a new stance
+    np.testing.assert_array_equal(np.asarray(FL.stances(planted, jump))[:, 0], [1, 1, 0, 2, 3, 0, 0, 0, 4, 0, 5])
+    # gaps of up to 2 frames between planted frames are filled; the 3-frame one is not
+    filled = np.asarray(FL.fill_gaps(planted, none, seen, 2))[:, 0]
+    np.testing.assert_array_equal(filled, [1, 1, 1, 1, 1, 0, 0, 0, 1, 1, 1])
+    np.testing.assert_array_equal(np.asarray(FL.fill_gaps(planted, none, seen, 3))[:, 0], np.ones(11, bool))
+    np.testing.assert_array_equal(np.asarray(FL.fill_gaps(planted, none, seen, 0)), planted)
+    # not across a jump (the frame after the gap is a reset) nor an unobserved frame
+    j3 = none.copy()
+    j3[3] = True
+    assert not np.asarray(FL.fill_gaps(planted, j3, seen, 2))[2, 0]
+    s9 = seen.copy()
+    s9[9] = False
+    assert not np.asarray(FL.fill_gaps(planted, none, s9, 2))[9, 0]
+
+
+def _crouch_qpos(spec, T=40):
+    """Knees bent, soles on the floor, the whole body gliding +x at 5 mm per frame."""
+    from mjxmocap.body import skeleton as sk
+    from mjxmocap.capture import footlock as FL
+
+    q = np.tile(np.asarray(spec.model.qpos0, np.float32), (T, 1))
+    hq = np.asarray(spec.hinge_qpos_adr)
+    for side in ("l_", "r_"):  # hinge y: flexion
+        q[:, hq[sk.JOINT_ID[side + "hip"] - 1, 1]] = -0.4
+        q[:, hq[sk.JOINT_ID[side + "knee"] - 1, 1]] = 0.8
+        q[:, hq[sk.JOINT_ID[side + "ankle"] - 1, 1]] = -0.4
+    q[:, 2] = 1.0
+    low = np.asarray(FL.make_points(spec)(jnp.asarray(q))[1]).min(-1)
+    q[:, 2] -= low
+    q[:, 0] = np.arange(T) * 0.005
+    return q
+
+
+def test_foot_lock_holds_a_skating_stance_and_leaves_the_rest():
+    from mjxmocap.body import humanoid as hu
+    from mjxmocap.capture import footlock as FL
+
+    spec = hu.build(hu.default_config())
+    q = _crouch_qpos(spec)
+    T, blend = len(q), 3
+    points = jax.jit(FL.make_points(spec))
+    feet0, low0 = (np.asarray(a) for a in points(jnp.asarray(q)))
+    contacts = np.zeros((T, 2), bool)
+    contacts[10:30, 0] = True  # the left foot on the floor for 20 frames (skating with the body)
+    contacts[20, 0] = False  # the simulator's contact flickers off for a frame
+    seen, none = np.ones(T, bool), np.zeros(T, bool)
+    lock = jax.jit(FL.make_foot_lock(spec, blend))
+    out, locked, residual = (np.asarray(a) for a in lock(q, contacts, seen, none))
+    feet, low = (np.asarray(a) for a in points(jnp.asarray(out)))
+    step = np.linalg.norm(np.diff(feet[:, :, :2], axis=0), axis=-1) * 1000  # mm per frame, [T-1, 4]
+    # held: the left heel and toe (points 0, 2) move under 0.5 mm per frame through the stance,
+    # the flicker included, against 5 mm simulated
+    assert step[10:29][:, [0, 2]].max() < 0.5
+    assert np.linalg.norm(np.diff(feet0[:, :, :2], axis=0), axis=-1)[10:29].min() * 1000 > 4.9
+    assert residual[10:30][:, [0, 2]].max() < 1e-3
+    # held at the stance's mean place: its first frame is 47.5 mm behind it. Fading in (and out),
+    # that move is spread over the blend: at most the quintic's steepest slope, 1.875 / (blend + 1)
+    # of it, per frame on top of the glide, not 47.5 mm at once
+    edge = np.linalg.norm(feet[10, 0, :2] - feet0[10, 0, :2]) * 1000
+    assert edge == pytest.approx(47.5, abs=0.5)
+    assert step[:, [0, 2]].max() < 1.9 * edge / (blend + 1) + 5.0 + 0.5
+    np.testing.assert_array_equal(np.flatnonzero(locked[:, 0]), np.arange(10 - blend, 30 + blend))
+    assert not locked[:, 1].any()
+    # the rest as simulated: frames outside the lock, the root, the upper body and the right leg
+    far = ~locked[:, 0]
+    np.testing.assert_array_equal(out[far], q[far])
+    np.testing.assert_array_equal(out[:, :7], q[:, :7])
+    hq = np.asarray(spec.hinge_qpos_adr)
+    left = hq[[j - 1 for j in FL.LEG_JOINTS[:3]]].reshape(-1)
+    others = np.setdiff1d(np.arange(7, q.shape[1]), left)
+    np.testing.assert_allclose(out[:, others], q[:, others], atol=1e-5)
+    np.testing.assert_allclose(feet[:, [1, 3]], feet0[:, [1, 3]], atol=1e-4)
+    # heights kept: no sole pushed more than 2 mm into the floor (MuJoCo holds a standing foot
+    # about 1 mm deep), the points' z as simulated
+    assert low.min() > low0.min() - 2e-3
+    np.testing.assert_allclose(feet[:, :, 2], feet0[:, :, 2], atol=1e-3)
+    # a reset inside the stance: two stances, each held at its own place; the jump frame itself moves
+    jump = none.copy()
+    jump[18] = True
+    out_j, _, _ = lock(q, contacts, seen, jump)
+    fj = np.asarray(points(out_j)[0])
+    sj = np.linalg.norm(np.diff(fj[:, 0, :2], axis=0), axis=-1) * 1000
+    assert sj[10:17].max() < 0.5 and sj[18:29].max() < 0.5 and sj[17] > 5.0
+    # unobserved frames are never locked
+    gone = seen.copy()
+    gone[24:] = False
+    held = q.copy()
+    held[24:] = q[23]  # the capture holds the last pose there
+    o_gone, lk_gone, _ = (np.asarray(a) for a in lock(held, contacts, gone, none))
+    assert not lk_gone[24:].any() and lk_gone[23, 0]
+    np.testing.assert_array_equal(o_gone[24:], np.broadcast_to(o_gone[23], (T - 24, q.shape[1])))  # held, locked
+    assert np.abs(o_gone[23] - q[23]).max() > 1e-3
+    # nothing in contact: the input comes back
+    o2, l2, _ = lock(q, np.zeros((T, 2), bool), seen, none)
+    np.testing.assert_array_equal(np.asarray(o2), q)
+    assert not np.asarray(l2).any()
+    with pytest.raises(ValueError, match="blend"):
+        FL.make_foot_lock(spec, -1)
+    with pytest.raises(ValueError, match="gap"):
+        FL.make_foot_lock(spec, 3, gap=-1)
+
+
 # -- the CLI end to end on a few seconds of the bundled clip ----------------------------
 @pytest.mark.slow
 def test_infer_cli_on_the_demo_clip(tmp_path, monkeypatch):
@@ -550,7 +662,8 @@ def test_infer_cli_on_the_demo_clip(tmp_path, monkeypatch):
     lost = dataclasses.replace(det, detected=det.detected & ~gone,
                                landmarks33=np.where(gone[:, None, None], np.nan, det.landmarks33))  # fmt: skip
     vdet.save_detections(out / "detections.npz", vdet.fill_missing(lost))
-    assert infer.main([*rerun[:-1], "--ease-resets", "4"]) == 0  # with the overlay, the reset jumps eased
+    # with the overlay, the reset jumps eased and the planted feet locked
+    assert infer.main([*rerun[:-1], "--ease-resets", "4", "--foot-lock"]) == 0
     gap = json.loads((out / "summary.json").read_text())
     assert [(g["first_frame"], g["frames"]) for g in gap["segments"]] == [(50, 18), (85, 15)]
     assert gap["capture"]["clips"] == 2 and gap["observed_share"] == pytest.approx(33 / 50)
@@ -567,6 +680,11 @@ def test_infer_cli_on_the_demo_clip(tmp_path, monkeypatch):
         near_reset[max(r - 4, 0) : r] = True
     assert not (mg["eased"] & ~near_reset).any() and not mg["eased"][gone].any()
     assert 0.6 < mg["joints"][:, 0, 2].min() and mg["joints"][:, 0, 2].max() < 1.3  # the pelvis stays near its height
+    # feet locked where the simulator had them on the floor (and the frames around), never where the person was lost
+    assert gap["capture"]["foot_lock"]
+    assert gap["foot_locked_share"] == pytest.approx(mg["foot_locked"].any(-1)[~gone].mean())
+    assert mg["foot_locked"][~gone].any() and not mg["foot_locked"][gone].any()
+    assert "lock planted feet" in gap["timings_s"]
 
 
 def test_infer_cli_errors(tmp_path, capsys):
@@ -587,6 +705,8 @@ def test_infer_cli_errors(tmp_path, capsys):
     assert "--reset-distance must be > 0" in capsys.readouterr().err
     assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--ease-resets", "-1"]) == 2
     assert "--ease-resets must be >= 0" in capsys.readouterr().err
+    assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--foot-lock", "--foot-lock-blend", "-2"]) == 2
+    assert "--foot-lock-blend must be >= 0" in capsys.readouterr().err
     assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--start-frame", "-5"]) == 2
     assert "--start-frame must be >= 0" in capsys.readouterr().err
     # --out: a file, or a folder that cannot be made, fails before any long stage

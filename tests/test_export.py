@@ -174,6 +174,12 @@ def test_motion_npz_round_trip(tmp_path, walk):
                                           eased=eased))  # fmt: skip
     np.testing.assert_array_equal(m2["observed"], seen)
     np.testing.assert_array_equal(m2["eased"], eased)
+    assert m["foot_locked"].shape == (t, 2) and not m["foot_locked"].any()  # default: no foot locked
+    lockd = np.stack([np.arange(t) < 3, np.arange(t) >= 3], -1)
+    m3 = read_motion_npz(write_motion_npz(tmp_path / "m3.npz", walk["rot"], walk["root"], walk["joints"],
+                                          sk.DEFAULT_SHAPE, FPS, success=success, contacts=contacts,
+                                          foot_locked=lockd))  # fmt: skip
+    np.testing.assert_array_equal(m3["foot_locked"], lockd)
     assert m["poses"].shape == (t, 72) and m["trans"].shape == (t, 3)
     assert m["fps"] == m["mocap_framerate"] == FPS
     assert (m["up_axis"], m["units"]) == ("z", "m")

@@ -145,6 +145,12 @@ def default_config() -> ml_collections.ConfigDict:
     # or "after" it (continuing the motion before it). Side by side on the held-out clips,
     # "before" kept MPJPE and e_s lower (experiments/results/ease_resets.json).
     c.ease_side = "before"
+    # Hold planted feet still after the capture (``capture.footlock``, after easing): each
+    # stance's foot points kept at their mean floor position by a leg solve, fading in and
+    # out over ``foot_lock_blend`` frames. Off: the output is the simulated motion. An option
+    # for animation (experiments/results/foot_lock.json); not part of the compiled capture.
+    c.foot_lock = False
+    c.foot_lock_blend = 3
     return c.lock()
 
 

@@ -28,6 +28,8 @@ mjxmocap
   pose; absent from files before 2026-12-19, read as all True); ``eased`` [T]
   bool (the frame was eased across a reset jump, ``capture.ease``, so it is not
   simulated; absent from files before 2026-12-21, read as all False);
+  ``foot_locked`` [T, 2] bool (left, right foot held still by ``capture.footlock``,
+  kinematic there; absent from files before 2026-12-22, read as all False);
   ``contacts`` [T, 2] bool (left, right foot on the floor), ``contact_names``
   [2]; ``fps``; ``up_axis`` = 'z'; ``units`` = 'm'; ``format_version``.
 
@@ -87,6 +89,7 @@ def write_motion_npz(
     contacts,
     observed=None,
     eased=None,
+    foot_locked=None,
 ) -> Path:
     """Write the motion npz described in the module docstring; returns the path.
 
@@ -101,6 +104,8 @@ def write_motion_npz(
       observed: [T] bool, the person was seen (default: every frame).
       eased: [T] bool, the frame was eased across a reset jump (``capture.ease``), not
         simulated (default: none).
+      foot_locked: [T, 2] bool, (left, right) foot held still by ``capture.footlock``
+        (default: none).
     """
     rotmats = _checks.rotation_frames("rotmats", rotmats)
     t = rotmats.shape[0]
@@ -112,6 +117,8 @@ def write_motion_npz(
     contacts = _checks.bool_frames("contacts", contacts, (2,), t)
     observed = np.ones(t, bool) if observed is None else _checks.bool_frames("observed", observed, (), t)
     eased = np.zeros(t, bool) if eased is None else _checks.bool_frames("eased", eased, (), t)
+    foot_locked = (np.zeros((t, 2), bool) if foot_locked is None
+                   else _checks.bool_frames("foot_locked", foot_locked, (2,), t))  # fmt: skip
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("wb") as fh:  # a file object: np.savez would append '.npz' to a str path without one
@@ -130,6 +137,7 @@ def write_motion_npz(
             success=success,
             observed=observed,
             eased=eased,
+            foot_locked=foot_locked,
             contacts=contacts,
             contact_names=np.array(CONTACT_NAMES),
             fps=np.float64(fps),
@@ -170,8 +178,10 @@ def read_motion_npz(path) -> dict:
     t = out["rotmats"].shape[0]
     out.setdefault("observed", np.ones(t, bool))  # files before 2026-12-19
     out.setdefault("eased", np.zeros(t, bool))  # files before 2026-12-21
+    out.setdefault("foot_locked", np.zeros((t, 2), bool))  # files before 2026-12-22
     for k, tail in (("poses", (72,)), ("trans", (3,)), ("root_trans", (3,)), ("joints", (sk.NUM_JOINTS, 3)),
-                    ("success", ()), ("observed", ()), ("eased", ()), ("contacts", (2,))):  # fmt: skip
+                    ("success", ()), ("observed", ()), ("eased", ()), ("foot_locked", (2,)),
+                    ("contacts", (2,))):  # fmt: skip
         if out[k].shape != (t, *tail):
             raise ValueError(f"{path}: {k} has shape {out[k].shape}, expected {(t, *tail)}")
     return out
