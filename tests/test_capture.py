@@ -522,6 +522,24 @@ def test_foot_lock_stances_and_gaps():
     assert not np.asarray(FL.fill_gaps(planted, none, s9, 2))[9, 0]
 
 
+def test_foot_lock_leg_chain_fk_equals_the_whole_bodys():
+    """The solve's FK of the two leg chains gives the whole-body FK's foot points and sole boxes."""
+    from mjxmocap.body import humanoid as hu
+    from mjxmocap.capture import footlock as FL
+
+    spec = hu.build(hu.default_config())
+    rng = np.random.default_rng(0)
+    q = np.tile(np.asarray(spec.model.qpos0, np.float32), (4, 1))
+    hinge = np.asarray(spec.hinge_qpos_adr)
+    q[:, hinge.reshape(-1)] = rng.uniform(-0.6, 0.6, (4, hinge.size))
+    quat = rng.normal(size=(4, 4))
+    q[:, 3:7], q[:, :3] = quat / np.linalg.norm(quat, axis=1, keepdims=True), rng.normal(size=(4, 3))
+    adr = np.concatenate([hinge[j - 1] for j in FL.LEG_JOINTS])
+    feet, low = jax.jit(FL.make_points(spec))(jnp.asarray(q))
+    legs = jax.jit(jax.vmap(FL.make_leg_points(spec)))(jnp.asarray(q), jnp.asarray(q[:, adr]))
+    np.testing.assert_allclose(np.asarray(legs), np.concatenate([np.asarray(feet).reshape(4, -1), low], -1), atol=1e-6)
+
+
 def _crouch_qpos(spec, T=40):
     """Knees bent, soles on the floor, the whole body gliding +x at 5 mm per frame."""
     from mjxmocap.body import skeleton as sk

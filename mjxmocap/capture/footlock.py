@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 
 from mjxmocap.body import humanoid as hu
@@ -71,6 +72,53 @@ def make_points(spec: hu.HumanoidSpec):
         return pos[..., jnp.asarray(POINTS), :], kin.sole_lowest(spec, xpos, xmat)
 
     return points
+
+
+def make_leg_points(spec: hu.HumanoidSpec):
+    """``leg_points(qpos [nq], x [18]) -> [4 * 3 + 4]``: the four points (flattened) and the
+    four sole boxes' lowest z of ``qpos`` with the leg angles ``x`` (``LEG_JOINTS``' hinges in
+    qpos order), by FK of the two leg chains alone: what :func:`make_points` gives for that
+    pose, at a fraction of the cost of the whole body's FK inside the solve's Jacobian."""
+    from mjxmocap.body import rotations as rot
+
+    offsets = np.asarray(sk.scaled_offsets(spec.shape), np.float32)
+    orders, slots = hu._orders()
+    hinge = np.asarray(spec.hinge_qpos_adr)
+    m = spec.model
+    geoms = np.asarray(spec.foot_geom_ids)
+    joint_of_body = {int(b): j for j, b in enumerate(np.asarray(spec.body_ids))}
+    geom_joint = [joint_of_body[int(m.geom_bodyid[g])] for g in geoms]
+    local_r = np.zeros((len(geoms), 9))
+    for i, g in enumerate(geoms):
+        mujoco.mju_quat2Mat(local_r[i], m.geom_quat[g])
+    local_r = jnp.asarray(local_r.reshape(-1, 3, 3), jnp.float32)
+    half = jnp.asarray(m.geom_size[geoms], jnp.float32)
+    gpos = jnp.asarray(m.geom_pos[geoms], jnp.float32)
+
+    def local(j, angles):
+        """Joint j's local rotation from its x/y/z hinge angles [3]."""
+        return rot.euler_to_matrix(angles[jnp.asarray(slots[j - 1])], orders[j - 1])
+
+    def leg_points(q, x):
+        R0 = rot.quat_to_matrix(q[3:7])
+        x = x.reshape(len(LEG_JOINTS), 3)
+        pos, rmat = {}, {}
+        for side in ("l_", "r_"):
+            R, p = R0, q[0:3]
+            chain = [sk.JOINT_ID[side + n] for n in ("hip", "knee", "ankle", "foot")]
+            for j in chain:
+                p = p + R @ jnp.asarray(offsets[j])
+                k = LEG_JOINTS.index(j) if j in LEG_JOINTS else None
+                R = R @ local(j, x[k] if k is not None else q[jnp.asarray(hinge[j - 1])])
+                pos[j], rmat[j] = p, R
+        feet = jnp.stack([pos[j] for j in POINTS])
+        R = jnp.stack([rmat[j] for j in geom_joint])
+        P = jnp.stack([pos[j] for j in geom_joint])
+        centre = P[:, 2] + jnp.einsum("gj,gj->g", R[:, 2, :], gpos)
+        gz = jnp.einsum("gj,gjk->gk", R[:, 2, :], local_r)
+        return jnp.concatenate([feet.reshape(-1), centre - jnp.sum(jnp.abs(gz) * half, -1)])
+
+    return leg_points
 
 
 def stances(planted, jumps):
@@ -154,18 +202,19 @@ def make_foot_lock(spec: hu.HumanoidSpec, blend: int = 3, contact_height: float 
     lo, hi = jnp.asarray(rng[:, 0], jnp.float32), jnp.asarray(rng[:, 1], jnp.float32)
     side = jnp.asarray(POINT_SIDE)
 
+    leg_points = make_leg_points(spec)
+
     def feet_of(q, x):
         """The four points and the four sole boxes' lowest z: the boxes keep their height, so a
         foot turned about its ankle-toe line cannot dig into the floor."""
-        f, low = points(q.at[adr].set(x))
-        return jnp.concatenate([f.reshape(-1), low])
+        return leg_points(q, x)
 
     def solve(q, target):
         """The 18 leg angles of one frame that put its four points nearest ``target`` [4, 3]
         with the sole boxes as low as simulated."""
         x0 = q[adr]
         x0c = jnp.clip(x0, lo, hi)
-        want = jnp.concatenate([target.reshape(-1), points(q)[1]])
+        want = jnp.concatenate([target.reshape(-1), leg_points(q, x0)[12:]])
 
         def it(_, x):
             r = feet_of(q, x) - want
