@@ -224,8 +224,9 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
             locked = np.zeros((T, 2), bool)
             if lock_fn is not None:
                 jumps = E.reset_jumps(o["success"].astype(bool), np.ones(T, bool))
-                q, locked, _ = lock_fn(o["qpos"], o["contacts"].astype(bool), np.ones(T, bool), jumps)
-                q, locked = np.asarray(q), np.asarray(locked)
+                # clip lengths padded to a multiple of 64 frames: a few compiled programs for all clips
+                q, locked, _ = FL.lock_padded(lock_fn, o["qpos"], o["contacts"].astype(bool), np.ones(T, bool),
+                                              jumps)  # fmt: skip
                 changed = np.any(q != o["qpos"], -1)
                 j, sole = (np.asarray(a) for a in bodies_fn(q))
                 o["qpos"] = q

@@ -617,6 +617,11 @@ def test_foot_lock_holds_a_skating_stance_and_leaves_the_rest():
     assert not lk_gone[24:].any() and lk_gone[23, 0]
     np.testing.assert_array_equal(o_gone[24:], np.broadcast_to(o_gone[23], (T - 24, q.shape[1])))  # held, locked
     assert np.abs(o_gone[23] - q[23]).max() > 1e-3
+    # padded to a multiple of frames (the padding unobserved), the clip's frames come out the same
+    padded = FL.lock_padded(lock, q, contacts, seen, jump, multiple=32)
+    for a_, b_ in zip(padded, lock(q, contacts, seen, jump), strict=True):
+        np.testing.assert_allclose(a_, np.asarray(b_), atol=1e-6)
+    assert padded[0].shape == q.shape
     # nothing in contact: the input comes back
     o2, l2, _ = lock(q, np.zeros((T, 2), bool), seen, none)
     np.testing.assert_array_equal(np.asarray(o2), q)

@@ -262,3 +262,23 @@ def make_foot_lock(spec: hu.HumanoidSpec, blend: int = 3, contact_height: float 
         return out, locked, residual
 
     return lock
+
+
+def lock_padded(lock, qpos, contacts, observed, jumps, multiple: int = 64):
+    """``lock`` (jitted :func:`make_foot_lock`) on the frames padded to a multiple of ``multiple``,
+    so that clips of many lengths share a few compiled programs; numpy in, numpy out.
+
+    The padding frames are unobserved, so they lock nothing and end every fade: the clip's
+    frames come out as without padding."""
+    qpos = np.asarray(qpos, np.float32)
+    T = qpos.shape[0]
+    n = -(-T // multiple) * multiple - T
+
+    def pad(a, value):
+        a = np.asarray(a)
+        return np.concatenate([a, np.full((n, *a.shape[1:]), value, a.dtype)]) if n else a
+
+    q = np.concatenate([qpos, np.repeat(qpos[-1:], n, 0)]) if n else qpos
+    out = lock(q, pad(contacts, False), pad(observed, False), pad(jumps, False))
+    return tuple(np.asarray(a)[:T] for a in out)
+
