@@ -144,3 +144,32 @@ def write_result(res: dict, out: str, module: str, argv, t0: float, plot) -> Non
         json.dump(res, f, indent=1)
     plot(res, os.path.splitext(out)[0] + ".png")
     print("wrote", out)
+
+
+def sweep_main(a, module: str, argv, sweep, demo, plot) -> int:
+    """The rest of a capture sweep's ``main`` once its arguments are checked.
+
+    ``a``: parsed arguments with ``out``, ``demo`` and ``demo_only``; ``sweep()`` returns the
+    result (with "mean_over_seeds"), written to ``a.out`` with ``plot``; ``demo(folder)`` the
+    demo runs ({"runs": {name: figures}, ...}), added under "demo" with --demo or
+    --demo-only (which adds them to an existing ``a.out``).
+    """
+    if a.demo_only and not os.path.exists(a.out):
+        print("error: --demo-only needs an existing --out JSON", file=sys.stderr)
+        return 2
+    t0 = time.time()
+    if a.demo_only:
+        res = read_result(a.out)
+    else:
+        res = sweep()
+        for key, o in res["mean_over_seeds"].items():
+            print(f"mean {key}: " + ", ".join(f"{f} {v:.4g}" for f, v in o.items()))
+        write_result(res, a.out, module, argv, t0, plot)  # kept if the demo part fails
+    if a.demo or a.demo_only:
+        demo_part(res, "demo", demo, module, argv, t0)
+        for key, o in res["demo"]["runs"].items():
+            print(f"demo {key}: " + ", ".join(f"{f} {v:.4g}" if isinstance(v, float) else f"{f} {v}"
+                                              for f, v in o.items()))  # fmt: skip
+        write_updated(res, a.out)
+    return 0
+

@@ -29,7 +29,6 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_enable_concurrency_optimized_sched
 
 import argparse  # noqa: E402
 import sys  # noqa: E402
-import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -127,9 +126,6 @@ def main(argv=None) -> int:
     ap.add_argument("--demo-only", action="store_true", help="only the demo runs, added to an existing --out JSON")
     ap.add_argument("--out", default="experiments/results/ease_resets.json")
     a = ap.parse_args(argv)
-    if a.demo_only and not os.path.exists(a.out):
-        print("error: --demo-only needs an existing --out JSON", file=sys.stderr)
-        return 2
     try:
         modes, seeds = H.modes_and_seeds(a.modes, a.seeds)
         frames, sides = H.parse_list(a.frames, int), H.parse_list(a.sides)
@@ -140,23 +136,13 @@ def main(argv=None) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    t0 = time.time()
-    if a.demo_only:
-        res = H.read_result(a.out)
-    else:
+
+    def sweep():
         res = run(frames, sides, seeds, modes, a.max_frames)
         res.update(seeds=seeds, frames=frames, sides=sides)
-        for key, o in res["mean_over_seeds"].items():
-            print(f"mean {key}: " + ", ".join(f"{f} {v:.4g}" for f, v in o.items()))
-        H.write_result(res, a.out, "experiments.ease_resets", argv, t0, _plot)  # kept if the demo part fails
-    if a.demo or a.demo_only:
-        H.demo_part(res, "demo", lambda d: demo_runs(frames, sides, d), "experiments.ease_resets", argv, t0)
-        for key, o in res["demo"]["runs"].items():
-            print(f"demo {key}: " + ", ".join(f"{f} {v:.4g}" if isinstance(v, float) else f"{f} {v}"
-                                              for f, v in o.items()))  # fmt: skip
-        H.write_updated(res, a.out)
-    return 0
+        return res
 
+    return H.sweep_main(a, "experiments.ease_resets", argv, sweep, lambda d: demo_runs(frames, sides, d), _plot)
 
 if __name__ == "__main__":
     sys.exit(main())

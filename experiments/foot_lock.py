@@ -30,7 +30,6 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_enable_concurrency_optimized_sched
 
 import argparse  # noqa: E402
 import sys  # noqa: E402
-import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
@@ -137,9 +136,6 @@ def main(argv=None) -> int:
     ap.add_argument("--demo-only", action="store_true", help="only the demo runs, added to an existing --out JSON")
     ap.add_argument("--out", default="experiments/results/foot_lock.json")
     a = ap.parse_args(argv)
-    if a.demo_only and not os.path.exists(a.out):
-        print("error: --demo-only needs an existing --out JSON", file=sys.stderr)
-        return 2
     try:
         modes, seeds = H.modes_and_seeds(a.modes, a.seeds)
         settings = parse_settings(a.settings)
@@ -148,23 +144,13 @@ def main(argv=None) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    t0 = time.time()
-    if a.demo_only:
-        res = H.read_result(a.out)
-    else:
+
+    def sweep():
         res = run(settings, a.ease, seeds, modes, a.max_frames)
         res.update(seeds=seeds, settings=settings, ease=a.ease)
-        for key, o in res["mean_over_seeds"].items():
-            print(f"mean {key}: " + ", ".join(f"{f} {v:.4g}" for f, v in o.items()))
-        H.write_result(res, a.out, "experiments.foot_lock", argv, t0, _plot)  # kept if the demo part fails
-    if a.demo or a.demo_only:
-        H.demo_part(res, "demo", lambda d: demo_runs(settings, a.ease, d), "experiments.foot_lock", argv, t0)
-        for key, o in res["demo"]["runs"].items():
-            print(f"demo {key}: " + ", ".join(f"{f} {v:.4g}" if isinstance(v, float) else f"{f} {v}"
-                                              for f, v in o.items()))  # fmt: skip
-        H.write_updated(res, a.out)
-    return 0
+        return res
 
+    return H.sweep_main(a, "experiments.foot_lock", argv, sweep, lambda d: demo_runs(settings, a.ease, d), _plot)
 
 if __name__ == "__main__":
     sys.exit(main())

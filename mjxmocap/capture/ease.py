@@ -56,23 +56,34 @@ def fade(u):
     return 1.0 - u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
 
 
+def make_joints_and_boxes(spec: hu.HumanoidSpec):
+    """``fk(qpos [..., nq]) -> (joints [..., 24, 3], box_low [..., 4])``: the skeleton's FK of a
+    qpos, and the lowest z of each sole box (l_ankle, r_ankle, l_foot, r_foot)."""
+    offsets = jnp.asarray(sk.scaled_offsets(spec.shape), jnp.float32)
+    body_ids = np.asarray(spec.body_ids)
+    nbody = spec.model.nbody
+
+    def fk(q):
+        rm, root = hu.pose_from_qpos(spec, q)
+        pos, rmat = kin.forward_kinematics(rm, root, offsets)
+        xpos = jnp.zeros((*q.shape[:-1], nbody, 3), q.dtype).at[..., body_ids, :].set(pos)
+        xmat = jnp.zeros((*q.shape[:-1], nbody, 3, 3), q.dtype).at[..., body_ids, :, :].set(rmat)
+        return pos, kin.sole_lowest(spec, xpos, xmat)
+
+    return fk
+
+
 def make_bodies(spec: hu.HumanoidSpec):
     """``bodies(qpos [..., nq]) -> (joints [..., 24, 3], sole [..., 2])``: the skeleton's FK of a qpos.
 
     ``sole``: the lowest point of each foot (left, right; ankle and toe boxes), as
     ``capture.track`` records it for the simulated frames.
     """
-    offsets = jnp.asarray(sk.scaled_offsets(spec.shape), jnp.float32)
-    body_ids = np.asarray(spec.body_ids)
-    nbody = spec.model.nbody
+    fk = make_joints_and_boxes(spec)
 
     def bodies(q):
-        rm, root = hu.pose_from_qpos(spec, q)
-        pos, rmat = kin.forward_kinematics(rm, root, offsets)
-        xpos = jnp.zeros((*q.shape[:-1], nbody, 3), q.dtype).at[..., body_ids, :].set(pos)
-        xmat = jnp.zeros((*q.shape[:-1], nbody, 3, 3), q.dtype).at[..., body_ids, :, :].set(rmat)
-        sole = kin.sole_lowest(spec, xpos, xmat)
-        return pos, jnp.stack([jnp.minimum(sole[..., 0], sole[..., 2]), jnp.minimum(sole[..., 1], sole[..., 3])], -1)
+        pos, box = fk(q)
+        return pos, jnp.stack([jnp.minimum(box[..., 0], box[..., 2]), jnp.minimum(box[..., 1], box[..., 3])], -1)
 
     return bodies
 

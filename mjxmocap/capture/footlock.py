@@ -46,9 +46,8 @@ import mujoco
 import numpy as np
 
 from mjxmocap.body import humanoid as hu
-from mjxmocap.body import kinematics as kin
 from mjxmocap.body import skeleton as sk
-from mjxmocap.capture.ease import fade
+from mjxmocap.capture.ease import fade, make_joints_and_boxes
 
 # the four locked points: joints (l_ankle, r_ankle, l_foot, r_foot), their foot (0 left, 1 right)
 POINTS = tuple(int(j) for j in sk.FOOT_JOINTS)
@@ -60,16 +59,11 @@ LEG_JOINTS = tuple(sk.JOINT_ID[n] for n in ("l_hip", "l_knee", "l_ankle", "r_hip
 def make_points(spec: hu.HumanoidSpec):
     """``points(qpos [..., nq]) -> (feet [..., 4, 3], box_low [..., 4])``: the foot points and
     the lowest z of each sole box (l_ankle, r_ankle, l_foot, r_foot: the points' order) by FK."""
-    offsets = jnp.asarray(sk.scaled_offsets(spec.shape), jnp.float32)
-    body_ids = np.asarray(spec.body_ids)
-    nbody = spec.model.nbody
+    fk = make_joints_and_boxes(spec)
 
     def points(q):
-        rm, root = hu.pose_from_qpos(spec, q)
-        pos, rmat = kin.forward_kinematics(rm, root, offsets)
-        xpos = jnp.zeros((*q.shape[:-1], nbody, 3), q.dtype).at[..., body_ids, :].set(pos)
-        xmat = jnp.zeros((*q.shape[:-1], nbody, 3, 3), q.dtype).at[..., body_ids, :, :].set(rmat)
-        return pos[..., jnp.asarray(POINTS), :], kin.sole_lowest(spec, xpos, xmat)
+        pos, box_low = fk(q)
+        return pos[..., jnp.asarray(POINTS), :], box_low
 
     return points
 
