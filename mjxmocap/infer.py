@@ -316,7 +316,7 @@ def run(args, log=print) -> dict:
             o["joints"] = np.where(eased30[:, None, None], np.asarray(j), o["joints"])
             log(f"  {int(jumps.sum())} resets eased over {int(cfg.ease_frames)} frames {cfg.ease_side} each: "
                 f"{100 * eased30[seen30].mean():.1f} % of the frames are eased, not simulated")  # fmt: skip
-    locked30 = np.zeros((T, 2), bool)
+    locked30, lock_left = np.zeros((T, 2), bool), None
     if bool(cfg.foot_lock):
         with stage("lock planted feet", timings, log):
             from mjxmocap.capture import ease as E
@@ -332,6 +332,9 @@ def run(args, log=print) -> dict:
             o["qpos"] = q
             o["joints"] = np.where(changed[:, None, None], np.asarray(j), o["joints"])
             left = np.asarray(residual)[any30]
+            # how far the legs left a point from where it was asked to be (m), over the locked frames
+            lock_left = {"mean_mm": float(1000 * left.mean()) if left.size else 0.0,
+                         "max_mm": float(1000 * left.max()) if left.size else 0.0}  # fmt: skip
             log(f"  {100 * any30[seen30].mean():.1f} % of the frames have a foot locked (not simulated there); "
                 f"left over where the legs could not reach: mean {1000 * left.mean() if left.size else 0:.1f} mm, "
                 f"max {1000 * left.max() if left.size else 0:.0f} mm")  # fmt: skip
@@ -390,6 +393,7 @@ def run(args, log=print) -> dict:
         "success_rate": float(np.mean(success[seen])),
         "eased_share": float(np.mean(eased[seen])),
         "foot_locked_share": float(np.mean(foot_locked.any(-1)[seen])),
+        **({"foot_lock_left_mm": lock_left} if lock_left is not None else {}),
         "observed_share": float(np.mean(seen)), "segments": segments,
         "quality": quality, "camera": {"intrinsics": cam_desc, **cam_info},
         "capture": {**cfg.to_dict(), "physics_engine": P.resolve_physics(cfg.physics), "windows": int(kpw.shape[1]),

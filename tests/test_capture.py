@@ -708,6 +708,8 @@ def test_infer_cli_on_the_demo_clip(tmp_path, monkeypatch):
     assert gap["foot_locked_share"] == pytest.approx(mg["foot_locked"].any(-1)[~gone].mean())
     assert mg["foot_locked"][~gone].any() and not mg["foot_locked"][gone].any()
     assert "lock planted feet" in gap["timings_s"]
+    assert 0.0 <= gap["foot_lock_left_mm"]["mean_mm"] <= gap["foot_lock_left_mm"]["max_mm"] < 300.0
+    assert "foot_lock_left_mm" not in summary  # not locked: not reported
 
 
 def test_infer_cli_errors(tmp_path, capsys):
