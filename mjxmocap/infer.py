@@ -370,7 +370,7 @@ def run(args, log=print) -> dict:
         export.write_bvh(os.path.join(args.out, "motion.bvh"), rotmats, root, shape, fps)
         export.write_qpos(os.path.join(args.out, "qpos.npy"), qpos)
         export.plot_summary(os.path.join(args.out, "plots.png"), joints, fps, contacts, success, shape=shape,
-                            observed=seen)  # fmt: skip
+                            observed=seen, foot_locked=foot_locked if bool(cfg.foot_lock) else None)  # fmt: skip
     if not args.no_overlay:
         with stage("overlay video", timings, log):
             export.write_overlay(args.video, os.path.join(args.out, "overlay.mp4"), joints, cam,

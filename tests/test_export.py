@@ -498,3 +498,14 @@ def test_plot_summary_writes_a_png(tmp_path):
                                        observed=seen)))  # fmt: skip
     grey = np.all(np.abs(img2.astype(int) - 196) < 12, axis=-1) & ~np.all(np.abs(img.astype(int) - 196) < 12, axis=-1)
     assert grey.sum() > 2000
+    # locked feet: bars in the feet's colours along the foot panel's bottom (only there: the rest as without)
+    locked = np.stack([np.arange(8) < 4, np.zeros(8, bool)], -1)
+    img3 = cv2.imread(str(plot_summary(tmp_path / "s3.png", fk(rot, root)[0], FPS, contacts, np.arange(8) < 6,
+                                       foot_locked=locked)))  # fmt: skip
+    img0 = cv2.imread(str(plot_summary(tmp_path / "s0.png", fk(rot, root)[0], FPS, contacts, np.arange(8) < 6,
+                                       foot_locked=np.zeros((8, 2), bool))))  # the same legend, no bar  # fmt: skip
+    changed = np.any(np.abs(img3.astype(int) - img0.astype(int)) > 40, axis=-1)
+    rows = np.flatnonzero(changed.any(1))
+    assert changed.sum() > 300 and rows.max() < 400  # the foot panel is the top 3/7 of the figure
+    with pytest.raises(ValueError, match="foot_locked"):
+        plot_summary(tmp_path / "s4.png", fk(rot, root)[0], FPS, contacts, np.arange(8) < 6, foot_locked=locked[:5])

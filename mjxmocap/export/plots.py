@@ -28,7 +28,7 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 
 
 def plot_summary(path, joints, fps: float, contacts, success, floor_z: float = 0.0, *, shape=None,
-                 observed=None) -> Path:  # fmt: skip
+                 observed=None, foot_locked=None) -> Path:  # fmt: skip
     """Write a 3-panel PNG; returns the path.
 
     Panels (time in seconds): (1) sole clearance of each foot in cm
@@ -38,12 +38,15 @@ def plot_summary(path, joints, fps: float, contacts, success, floor_z: float = 0
     physics tracking success, failures shaded red. Frames where the person was
     not seen (``observed`` False: between the capture's segments) are shaded
     grey in every panel, nothing is drawn there, and the success figure counts
-    the seen frames.
+    the seen frames. With ``foot_locked`` (``capture.footlock``), a bar in the
+    foot's colour along the foot panel's bottom marks the frames where that
+    foot is held still.
 
     Args:
       joints: [T, 24, 3] world joints; contacts: [T, 2] bool (left, right);
       success: [T] bool; floor_z: floor height; shape: skeleton shape for the
-      rest sole heights (default the average adult); observed: [T] bool or None (all).
+      rest sole heights (default the average adult); observed: [T] bool or None (all);
+      foot_locked: [T, 2] bool or None (no bars).
     """
     joints = _checks.frames_array("joints", joints, (sk.NUM_JOINTS, 3))
     t = joints.shape[0]
@@ -69,6 +72,15 @@ def plot_summary(path, joints, fps: float, contacts, success, floor_z: float = 0
     handles, _ = ax_foot.get_legend_handles_labels()
     handles += [Patch(color=c, alpha=0.25, label=f"{s} contact") for s, c in zip(("left", "right"), FOOT_COLOURS,
                                                                                   strict=True)]  # fmt: skip
+    if foot_locked is not None:
+        locked = _checks.bool_frames("foot_locked", foot_locked, (2,), t)
+        for k, colour in enumerate(FOOT_COLOURS):
+            for a, b in _runs(locked[:, k]):  # axes-fraction y: along the bottom, whatever the heights
+                ax_foot.plot([time[a] - dt / 2, time[b - 1] + dt / 2], [0.03 + 0.04 * k] * 2, color=colour, lw=5,
+                             solid_capstyle="butt", transform=ax_foot.get_xaxis_transform(), scalex=False,
+                             scaley=False)  # fmt: skip
+        sides = zip(("left", "right"), FOOT_COLOURS, strict=True)
+        handles += [Patch(color=c, label=f"{s} locked (--foot-lock)") for s, c in sides]
     ax_foot.legend(handles=handles, loc="upper right", ncols=2, fontsize=8)
     ax_foot.set_ylabel("sole height above floor (cm)")
     ax_foot.set_title("Feet: estimated sole height (< 0 = under the floor), capture's contacts shaded")
