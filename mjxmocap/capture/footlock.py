@@ -20,19 +20,23 @@ kinematically, after the capture (and after ``capture.ease``):
   and out (quintic, zero slope at both ends), so locking adds no pop.
 - Each frame's legs (hip, knee and ankle hinges of both legs, 18 angles) are
   solved to put the four points where they are asked (the unlocked ones
-  where they were), by damped Gauss-Newton on the skeleton's forward
-  kinematics with ``damping`` pulling towards the simulated angles, inside
-  the joints' ranges. The root and the upper body are not touched, so where
-  the root itself slides further than a leg can reach, part of the slide
-  stays; ``residual`` reports it.
+  where they were) with the four sole boxes as low as simulated, by damped
+  Gauss-Newton on the FK of the two leg chains (``make_leg_points``) with
+  ``damping`` pulling towards the simulated angles, inside the joints'
+  ranges. The root and the upper body are not touched, so where the root
+  itself slides further than a leg can reach, part of the slide stays;
+  ``residual`` reports it.
 - A frame where the person was not observed is never locked; it holds the
   output of the last observed frame, as the capture holds the last pose.
 
 The locked frames are no longer simulated, so ``qpos.npy`` replays them
 kinematically; ``motion.npz`` marks them (``foot_locked``). ``blend < 0``
 is refused; off (the default) the simulated motion is unchanged. Measured on
-the held-out clips and the demo: experiments/foot_lock.py,
-experiments/results/foot_lock.json.
+the held-out clips (sliding of the true planted feet 16.1 -> 10.5 mm, pose
+errors within 0.2 mm) and the demo: experiments/foot_lock.py,
+experiments/results/foot_lock.json; what is left, mostly the reset jumps:
+experiments/foot_lock_breakdown.py. ``lock_padded`` runs it on clips of many
+lengths with a few compiled programs.
 
     lock = jax.jit(make_foot_lock(spec))
     qpos, locked, residual = lock(qpos, contacts, observed, jumps)   # [T, nq], [T, 2] bool, [T, 4] m
