@@ -193,19 +193,20 @@ def make_foot_lock(spec: hu.HumanoidSpec, blend: int = 3, contact_height: float 
         raise ValueError(f"iters must be >= 1, got {iters}")
     if not contact_height > 0:
         raise ValueError(f"contact_height must be > 0 m, got {contact_height}")
-    points = make_points(spec)
     hinge = np.asarray(spec.hinge_qpos_adr)  # [23, 3]: joint j's hinges at row j - 1
     adr = jnp.asarray(np.concatenate([hinge[j - 1] for j in LEG_JOINTS]))
     rng = np.concatenate([spec.hinge_range[j - 1] for j in LEG_JOINTS])  # [18, 2]
     lo, hi = jnp.asarray(rng[:, 0], jnp.float32), jnp.asarray(rng[:, 1], jnp.float32)
     side = jnp.asarray(POINT_SIDE)
 
+    # the four points and the four sole boxes' lowest z of a pose: the solve keeps the boxes at
+    # their height, so a foot turned about its ankle-toe line cannot dig into the floor
     leg_points = make_leg_points(spec)
 
-    def feet_of(q, x):
-        """The four points and the four sole boxes' lowest z: the boxes keep their height, so a
-        foot turned about its ankle-toe line cannot dig into the floor."""
-        return leg_points(q, x)
+    def points(qpos):
+        """[T, nq] -> (feet [T, 4, 3], box_low [T, 4]), by the leg chains' FK (= the whole body's)."""
+        pb = jax.vmap(leg_points)(qpos, qpos[:, adr])
+        return pb[:, :12].reshape(-1, 4, 3), pb[:, 12:]
 
     def solve(q, target):
         """The 18 leg angles of one frame that put its four points nearest ``target`` [4, 3]
@@ -215,8 +216,8 @@ def make_foot_lock(spec: hu.HumanoidSpec, blend: int = 3, contact_height: float 
         want = jnp.concatenate([target.reshape(-1), leg_points(q, x0)[12:]])
 
         def it(_, x):
-            r = feet_of(q, x) - want
-            J = jax.jacfwd(lambda y: feet_of(q, y))(x)
+            r = leg_points(q, x) - want
+            J = jax.jacfwd(lambda y: leg_points(q, y))(x)
             H = J.T @ J + damping * jnp.eye(x.shape[0], dtype=x.dtype)
             g = J.T @ r + damping * (x - x0c)
             return jnp.clip(x - jnp.linalg.solve(H, g), jnp.minimum(lo, x0), jnp.maximum(hi, x0))
