@@ -54,6 +54,7 @@ import numpy as np  # noqa: E402
 from mjxmocap import parallel  # noqa: E402
 from mjxmocap.camera import camera_to_world  # noqa: E402
 from mjxmocap.capture import pipeline as P  # noqa: E402
+from mjxmocap.capture import post  # noqa: E402
 from mjxmocap.config import EASE_SIDES  # noqa: E402
 from mjxmocap.eval import metrics as M  # noqa: E402
 from mjxmocap.physics import cphysics  # noqa: E402
@@ -183,19 +184,12 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
     off, _ = feat.default_offsets(np.asarray(models.spec.shape))
     W, S = models.window, int(cfg.stride)
     rows, t_compile, t_run, frames = [], None, 0.0, 0
-    ease_fn = bodies_fn = None
-    if int(cfg.ease_frames) > 0:  # the output eased across reset jumps (capture.ease), scored as a user gets it
-        from mjxmocap.capture import ease as E
-
-        ease_fn = jax.jit(E.make_ease(models.spec, int(cfg.ease_frames), str(cfg.ease_side)))
-        bodies_fn = jax.jit(E.make_bodies(models.spec))
-    lock_fn = None
-    if bool(cfg.foot_lock):  # planted feet held still (capture.footlock), scored as a user gets it
-        from mjxmocap.capture import ease as E
-        from mjxmocap.capture import footlock as FL
-
-        lock_fn = jax.jit(FL.make_foot_lock(models.spec, int(cfg.foot_lock_blend)))
-        bodies_fn = jax.jit(E.make_bodies(models.spec))
+    # the output eased across reset jumps and planted feet held (capture.post), scored as a user gets it
+    ease = lock = None
+    if int(cfg.ease_frames) > 0:
+        ease = post.make_ease_stage(models.spec, int(cfg.ease_frames), str(cfg.ease_side))
+    if bool(cfg.foot_lock):
+        lock = post.make_lock_stage(models.spec, int(cfg.foot_lock_blend))
     for b0 in range(0, len(clips), batch):
         group = clips[b0 : b0 + batch]
         kp, cf, cams = _batch_inputs(group, W, S, end_padding)
@@ -212,26 +206,11 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
         for i, c in enumerate(group):
             T = len(c["kp2d"])
             o = {k: P.stitch(np.asarray(v[i]), T, S) for k, v in out.items() if k not in P.PER_WINDOW}
-            eased = np.zeros(T, bool)
-            if ease_fn is not None:
-                q, eased = ease_fn(o["qpos"], E.reset_jumps(o["success"].astype(bool), np.ones(T, bool)),
-                                   np.ones(T, bool))  # fmt: skip
-                eased = np.asarray(eased)
-                j, sole = (np.asarray(a) for a in bodies_fn(q))
-                o["qpos"] = np.asarray(q)
-                o["joints"] = np.where(eased[:, None, None], j, o["joints"])
-                o["sole_height"] = np.where(eased[:, None], sole, o["sole_height"])
-            locked = np.zeros((T, 2), bool)
-            if lock_fn is not None:
-                jumps = E.reset_jumps(o["success"].astype(bool), np.ones(T, bool))
-                # clip lengths padded to a multiple of 64 frames: a few compiled programs for all clips
-                q, locked, _ = FL.lock_padded(lock_fn, o["qpos"], o["contacts"].astype(bool), np.ones(T, bool),
-                                              jumps)  # fmt: skip
-                changed = np.any(q != o["qpos"], -1)
-                j, sole = (np.asarray(a) for a in bodies_fn(q))
-                o["qpos"] = q
-                o["joints"] = np.where(changed[:, None, None], j, o["joints"])
-                o["sole_height"] = np.where(changed[:, None], sole, o["sole_height"])
+            eased, locked = np.zeros(T, bool), np.zeros((T, 2), bool)
+            if ease is not None:
+                o, eased, _ = ease(o, np.ones(T, bool))
+            if lock is not None:
+                o, locked, _ = lock(o, np.ones(T, bool))
             cam = jax.tree.map(lambda a, i=i: a[i], cams)
             kin_cam, _ = feat.camera_joints(jnp.asarray(o["x_kin"]), off)
             kin_w = np.asarray(camera_to_world(cam, kin_cam))

@@ -142,7 +142,7 @@ def run(args, log=print) -> dict:
     from mjxmocap.body import humanoid as hu
     from mjxmocap.body import rotations as rot
     from mjxmocap.capture import pipeline as P
-    from mjxmocap.capture import world
+    from mjxmocap.capture import post, world
     from mjxmocap.physics import cphysics
     from mjxmocap.video import detect as vdet
     from mjxmocap.video import io as vio
@@ -305,39 +305,18 @@ def run(args, log=print) -> dict:
     eased30 = np.zeros(T, bool)
     if int(cfg.ease_frames) > 0:
         with stage("ease reset jumps", timings, log):
-            from mjxmocap.capture import ease as E
-
-            jumps = E.reset_jumps(o["success"].astype(bool), seen30)
-            ease_fn = E.make_ease(models.spec, int(cfg.ease_frames), str(cfg.ease_side))
-            q, eased30 = jax.jit(ease_fn)(o["qpos"], jumps, seen30)
-            eased30 = np.asarray(eased30)
-            j, _ = jax.jit(E.make_bodies(models.spec))(q)
-            o["qpos"] = np.asarray(q)
-            o["joints"] = np.where(eased30[:, None, None], np.asarray(j), o["joints"])
-            log(f"  {int(jumps.sum())} resets eased over {int(cfg.ease_frames)} frames {cfg.ease_side} each: "
+            ease = post.make_ease_stage(models.spec, int(cfg.ease_frames), str(cfg.ease_side))
+            o, eased30, n_jumps = ease(o, seen30)
+            log(f"  {n_jumps} resets eased over {int(cfg.ease_frames)} frames {cfg.ease_side} each: "
                 f"{100 * eased30[seen30].mean():.1f} % of the frames are eased, not simulated")  # fmt: skip
     locked30, lock_left = np.zeros((T, 2), bool), None
     if bool(cfg.foot_lock):
         with stage("lock planted feet", timings, log):
-            from mjxmocap.capture import ease as E
-            from mjxmocap.capture import footlock as FL
-
-            jumps = E.reset_jumps(o["success"].astype(bool), seen30)
-            lock_fn = FL.make_foot_lock(models.spec, int(cfg.foot_lock_blend))
-            q, locked30, residual = jax.jit(lock_fn)(o["qpos"], o["contacts"].astype(bool), seen30, jumps)
-            q, locked30 = np.asarray(q), np.asarray(locked30)
-            any30 = locked30.any(-1)
-            changed = np.any(q != o["qpos"], -1)  # locked, or holding a locked frame's pose
-            j, _ = jax.jit(E.make_bodies(models.spec))(q)
-            o["qpos"] = q
-            o["joints"] = np.where(changed[:, None, None], np.asarray(j), o["joints"])
-            left = np.asarray(residual)[any30]
-            # how far the legs left a point from where it was asked to be (m), over the locked frames
-            lock_left = {"mean_mm": float(1000 * left.mean()) if left.size else 0.0,
-                         "max_mm": float(1000 * left.max()) if left.size else 0.0}  # fmt: skip
-            log(f"  {100 * any30[seen30].mean():.1f} % of the frames have a foot locked (not simulated there); "
-                f"left over where the legs could not reach: mean {1000 * left.mean() if left.size else 0:.1f} mm, "
-                f"max {1000 * left.max() if left.size else 0:.0f} mm")  # fmt: skip
+            lock = post.make_lock_stage(models.spec, int(cfg.foot_lock_blend))
+            o, locked30, lock_left = lock(o, seen30)
+            log(f"  {100 * locked30.any(-1)[seen30].mean():.1f} % of the frames have a foot locked (not simulated "
+                f"there); left over where the legs could not reach: mean {lock_left['mean_mm']:.1f} mm, "
+                f"max {lock_left['max_mm']:.0f} mm")  # fmt: skip
 
     with stage("resample to video fps", timings, log):
         spec = models.spec

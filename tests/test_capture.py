@@ -632,6 +632,69 @@ def test_foot_lock_holds_a_skating_stance_and_leaves_the_rest():
         FL.make_foot_lock(spec, 3, gap=-1)
 
 
+def test_post_capture_stages_as_infer_and_evaluate_run_them():
+    """capture.post: the ease and lock stages give what the steps give, refresh only the changed frames."""
+    from mjxmocap.body import humanoid as hu
+    from mjxmocap.capture import ease as E
+    from mjxmocap.capture import footlock as FL
+    from mjxmocap.capture import post
+
+    spec = hu.build(hu.default_config())
+    q = _crouch_qpos(spec)
+    T = len(q)
+    q[36:] = q[35]  # not observed from frame 36: the capture holds the last pose
+    bodies = jax.jit(E.make_bodies(spec))
+    j0, sole0 = (np.asarray(a) for a in bodies(q))
+    j0 = j0 + 0.01  # the simulator's own joints: distinguishable from the FK's
+    contacts = np.zeros((T, 2), bool)
+    contacts[10:30, 0] = True
+    success = np.ones(T, bool)
+    success[25] = False  # one reset jump
+    seen = np.ones(T, bool)
+    seen[36:] = False
+    out = {"qpos": q.copy(), "joints": j0.copy(), "success": success.astype(np.float32), "contacts": contacts,
+           "sole_height": sole0.copy()}  # fmt: skip
+    before = {k: v.copy() for k, v in out.items()}
+    lock = post.make_lock_stage(spec, blend=3)
+    got, locked, left = lock(out, seen)
+    for k in before:  # the input is not changed
+        np.testing.assert_array_equal(out[k], before[k])
+    want = FL.lock_padded(jax.jit(FL.make_foot_lock(spec, 3)), q, contacts, seen, E.reset_jumps(success, seen))
+    np.testing.assert_array_equal(got["qpos"], want[0])
+    np.testing.assert_array_equal(locked, want[1])
+    assert locked[:, 0].any() and not locked[:, 1].any() and not locked[36:].any()
+    changed = np.any(want[0] != q, -1)
+    assert changed.any() and not changed.all()
+    jn, sn = (np.asarray(a) for a in bodies(want[0]))
+    np.testing.assert_array_equal(got["joints"][changed], jn[changed])
+    np.testing.assert_array_equal(got["joints"][~changed], j0[~changed])
+    np.testing.assert_array_equal(got["sole_height"][changed], sn[changed])
+    np.testing.assert_array_equal(got["sole_height"][~changed], sole0[~changed])
+    res = want[2][locked.any(-1)]
+    assert left == {"mean_mm": pytest.approx(1000 * res.mean()), "max_mm": pytest.approx(1000 * res.max())}
+    np.testing.assert_array_equal(got["success"], out["success"])
+    # nothing in contact: nothing changes, nothing left over
+    same, none, left0 = lock(dict(out, contacts=np.zeros((T, 2), bool)), seen)
+    np.testing.assert_array_equal(same["joints"], j0)
+    assert not none.any() and left0 == {"mean_mm": 0.0, "max_mm": 0.0}
+    # the ease stage: the reset jump eased over the frames before it, the rest as simulated
+    ease = post.make_ease_stage(spec, 4, "before")
+    ge, eased, n = ease(out, seen)
+    qe, ee = jax.jit(E.make_ease(spec, 4, "before"))(q, E.reset_jumps(success, seen), seen)
+    assert n == 1 and eased.sum() > 0
+    np.testing.assert_array_equal(eased, np.asarray(ee))
+    np.testing.assert_array_equal(ge["qpos"], np.asarray(qe))
+    np.testing.assert_array_equal(ge["joints"][~eased], j0[~eased])
+    np.testing.assert_array_equal(ge["joints"][eased], np.asarray(bodies(np.asarray(qe))[0])[eased])
+    # without sole heights (infer's output has none) the stages still run
+    g2, _, _ = lock({k: v for k, v in out.items() if k != "sole_height"}, seen)
+    assert "sole_height" not in g2
+    with pytest.raises(ValueError, match="blend"):
+        post.make_lock_stage(spec, -1)
+    with pytest.raises(ValueError, match="ease"):
+        post.make_ease_stage(spec, -2)
+
+
 # -- the CLI end to end on a few seconds of the bundled clip ----------------------------
 @pytest.mark.slow
 def test_infer_cli_on_the_demo_clip(tmp_path, monkeypatch):
