@@ -14,6 +14,8 @@ Third: the MuJoCo C evaluations that score both splits
 (``policy_eval_mujoco_c*.json`` with ``train_clean`` and frame counts):
 frames held on the training clips against the held-out clips, the picture
 of what the policy learns for the clips it trains on and what carries over.
+Candidates judged and not shipped (``policy_*M_eval_mujoco_c_speed1.json``,
+e.g. the speeds recipe's) are markers beside the shipped policies' lines.
 Nothing is measured here; the figures are read from files.
 """
 
@@ -75,10 +77,18 @@ def heldout_evaluations(results_dir: str) -> list[dict]:
     return _first_per_step(out)
 
 
-def train_vs_heldout(results_dir: str) -> list[dict]:
-    """One row per MuJoCo C evaluation of both splits: frames held, clean and noisy, train and held-out."""
+# candidates judged and not shipped (experiments/gpu/judge_candidate.sh's tracking files, copied as
+# policy_<recipe>_<steps>M_eval_mujoco_c_speed1.json): drawn beside the shipped line, not on it
+BRANCH_GLOB = "policy_*M_eval_mujoco_c_speed1.json"
+
+
+def train_vs_heldout(results_dir: str, pattern: str = "policy_eval*.json") -> list[dict]:
+    """One row per MuJoCo C evaluation of both splits: frames held, clean and noisy, train and held-out.
+
+    ``pattern``: the files to read (default the shipped policies' evaluations; ``BRANCH_GLOB`` the
+    judged candidates')."""
     out = []
-    for path in sorted(glob.glob(os.path.join(results_dir, "policy_eval*.json"))):
+    for path in sorted(glob.glob(os.path.join(results_dir, pattern))):
         with open(path) as f:
             d = json.load(f)
         splits = d.get("splits", {})
@@ -106,7 +116,8 @@ def _finish(ax, ylabel: str, title: str) -> None:
     ax.legend(loc="lower left", fontsize=8)
 
 
-def plot(meta: dict, evals: list[dict], out: str, splits: list[dict] | None = None) -> None:
+def plot(meta: dict, evals: list[dict], out: str, splits: list[dict] | None = None,
+         branches: list[dict] | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -138,6 +149,9 @@ def plot(meta: dict, evals: list[dict], out: str, splits: list[dict] | None = No
         for name, style, color in (("train_clean", "o-", "tab:green"), ("train_noisy", "s--", "tab:green"),
                                    ("heldout_clean", "o-", "tab:purple"), ("heldout_noisy", "s--", "tab:purple")):
             c.plot(xs, [r[name] for r in splits], style, color=color, label=name.replace("_", ", "))
+            if branches:  # judged candidates, not shipped: markers off the line
+                c.plot([r["steps_m"] for r in branches], [r[name] for r in branches], "x" if "clean" in name else "+",
+                       color=color, ms=9, label=name.replace("_", ", ") + ", candidates not shipped")  # fmt: skip
         _finish(c, "mean frames held before failure (of 300)",
                 "training vs held-out clips, MuJoCo C (policy_eval_mujoco_c*)")
     fig.tight_layout()
@@ -158,13 +172,18 @@ def main(argv=None) -> int:
         meta = json.load(f)
     evals = heldout_evaluations(a.results)
     splits = train_vs_heldout(a.results)
-    plot(meta, evals, a.out, splits)
+    branches = train_vs_heldout(a.results, BRANCH_GLOB)
+    plot(meta, evals, a.out, splits, branches)
     for r in evals:
         cells = [f"{k} {r[k][1]:6.1f} mm" + (f" / {r[k][0]:5.1f} frames" if r[k][0] is not None else "")
                  for k in ("clean", "noisy") if k in r]
         print(f"{r['steps_m']:7.1f} M  " + "  ".join(cells) + f"  ({r['file']}{', branch' if r['branch'] else ''})")
     for r in splits:
         print(f"{r['steps_m']:7.1f} M  MuJoCo C frames held: train {r['train_clean']:5.1f} clean, "
+              f"{r['train_noisy']:5.1f} noisy; held-out {r['heldout_clean']:5.1f} clean, "
+              f"{r['heldout_noisy']:5.1f} noisy  ({r['file']})")
+    for r in branches:
+        print(f"{r['steps_m']:7.1f} M  candidate, not shipped: train {r['train_clean']:5.1f} clean, "
               f"{r['train_noisy']:5.1f} noisy; held-out {r['heldout_clean']:5.1f} clean, "
               f"{r['heldout_noisy']:5.1f} noisy  ({r['file']})")
     print(f"wrote {a.out}")

@@ -79,9 +79,15 @@ def test_train_vs_heldout_needs_both_splits_with_frames(tmp_path):
     rows = ppp.train_vs_heldout(str(tmp_path))
     assert [r["steps_m"] for r in rows] == [10.0, 20.0]
     assert rows[1]["train_clean"] == 70.0 and rows[1]["heldout_noisy"] == 40.0
+    # judged candidates: their own files, not on the shipped line
+    (tmp_path / "policy_speeds_25.0M_eval_mujoco_c_speed1.json").write_text(json.dumps(both(25_000_000, 80.0)))
+    (tmp_path / "policy_speeds_25.0M_eval_mujoco_c_speed0.8.json").write_text(json.dumps(both(25_000_000, 1.0)))
+    assert [r["steps_m"] for r in ppp.train_vs_heldout(str(tmp_path))] == [10.0, 20.0]
+    cands = ppp.train_vs_heldout(str(tmp_path), ppp.BRANCH_GLOB)
+    assert [(r["steps_m"], r["train_clean"]) for r in cands] == [(25.0, 80.0)]
     meta = {"history": [{"step": 2_000_000, "episode/length": 40.0, "episode/mean_err": 6.0}]}
     out = tmp_path / "p.png"
-    ppp.plot(meta, ppp.heldout_evaluations(str(tmp_path)), str(out), rows)
+    ppp.plot(meta, ppp.heldout_evaluations(str(tmp_path)), str(out), rows, cands)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
