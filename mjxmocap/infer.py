@@ -59,6 +59,9 @@ WHOLE_BODY_WARN = 0.9
 # (median), against 1.9 degrees and 19 mm with more (9 of 24 fits: the jog, the dance, the get-up, the
 # zombie walk; floor_estimate.json of 2026-12-19)
 FLOOR_STANCE_WARN = 20
+# summary.json and the log suggest --foot-lock above this foot sliding (mm per frame, export.motion_quality):
+# with the shipped policy make demo's feet slide 27 mm per frame, 17 with --foot-lock (README, "Getting a good capture")
+SLIDE_HINT_MM = 10.0
 # a clip this many windows (of 32 frames) shorter than the video promised reuses the
 # program compiled beside the detection, padded: on the 2-core CPU a window costs ~0.3 s
 # to capture and a compile ~25 s
@@ -362,6 +365,10 @@ def run(args, log=print) -> dict:
                                                      progress=not args.quiet, observed=seen)  # fmt: skip
 
     quality = export.motion_quality(joints, fps, contacts, shape=shape, success=success, observed=seen)
+    if not bool(cfg.foot_lock) and quality["foot_sliding_mm"] > SLIDE_HINT_MM:
+        warnings.append(f"planted feet slide {quality['foot_sliding_mm']:.0f} mm per frame in the simulation; "
+                        "--foot-lock holds them still after the capture (those frames are then kinematic)")
+        log(f"  warning: {warnings[-1]} (README: 'Getting a good capture')")
     # the segments in video frames: [first, last] of each run of seen rows
     segments = [{"first_frame": int(frames[a]), "last_frame": int(frames[b - 1]), "frames": int(b - a)}
                 for a, b in P.observed_segments(seen)]  # fmt: skip

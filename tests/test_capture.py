@@ -715,6 +715,9 @@ def test_infer_cli_on_the_demo_clip(tmp_path, monkeypatch):
     assert 0.0 <= summary["success_rate"] <= 1.0
     few_stance = summary["camera"]["stance_frames"] < infer.FLOOR_STANCE_WARN
     assert any("frames with a foot at rest" in w for w in summary["warnings"]) == few_stance
+    # sliding feet: the summary suggests --foot-lock (not when it is on: below)
+    slides = summary["quality"]["foot_sliding_mm"] > infer.SLIDE_HINT_MM
+    assert any("--foot-lock holds them still" in w for w in summary["warnings"]) == slides
     det = vdet.trim(vdet.load_detections(out / "detections.npz"))
     assert summary["whole_body_in_image_share"] == float(det.in_image().all(-1)[det.detected].mean())
     assert set(summary["timings_s"]) >= {"detect 2D", "compile capture", "capture (physics-guided diffusion)"}
@@ -773,6 +776,7 @@ def test_infer_cli_on_the_demo_clip(tmp_path, monkeypatch):
     assert "lock planted feet" in gap["timings_s"]
     assert 0.0 <= gap["foot_lock_left_mm"]["mean_mm"] <= gap["foot_lock_left_mm"]["max_mm"] < 300.0
     assert "foot_lock_left_mm" not in summary  # not locked: not reported
+    assert not any("--foot-lock holds them still" in w for w in gap["warnings"])  # locked: no hint
 
 
 def test_infer_cli_errors(tmp_path, capsys):
