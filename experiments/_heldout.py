@@ -146,6 +146,17 @@ def write_result(res: dict, out: str, module: str, argv, t0: float, plot) -> Non
     print("wrote", out)
 
 
+def add_sweep_args(ap, out: str, each: str) -> None:
+    """The flags every ``sweep_main`` experiment takes: --modes, --seeds, --max-frames, --demo,
+    --demo-only, --out (default ``out``); ``each`` names what every seed is run with ("setting")."""
+    ap.add_argument("--modes", default="full", help="capture modes to evaluate")
+    ap.add_argument("--seeds", default="0,1", help=f"seeds (observations and key), each with every {each}")
+    ap.add_argument("--max-frames", type=int, default=300)
+    ap.add_argument("--demo", action="store_true", help=f"also capture the demo clip with every {each}")
+    ap.add_argument("--demo-only", action="store_true", help="only the demo runs, added to an existing --out JSON")
+    ap.add_argument("--out", default=out)
+
+
 def sweep_main(a, module: str, argv, sweep, demo, plot) -> int:
     """The rest of a capture sweep's ``main`` once its arguments are checked.
 

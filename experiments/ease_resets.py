@@ -119,12 +119,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--frames", default="0,4,8", help="ease_frames values (0 = the capture as it is)")
     ap.add_argument("--sides", default="after,before", help="ease_side values (after, before) for every k > 0")
-    ap.add_argument("--modes", default="full", help="capture modes to evaluate")
-    ap.add_argument("--seeds", default="0,1", help="seeds (observations and key), each with every value")
-    ap.add_argument("--max-frames", type=int, default=300)
-    ap.add_argument("--demo", action="store_true", help="also capture the demo clip with every value")
-    ap.add_argument("--demo-only", action="store_true", help="only the demo runs, added to an existing --out JSON")
-    ap.add_argument("--out", default="experiments/results/ease_resets.json")
+    H.add_sweep_args(ap, "experiments/results/ease_resets.json", "value")
     a = ap.parse_args(argv)
     try:
         modes, seeds = H.modes_and_seeds(a.modes, a.seeds)

@@ -129,12 +129,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--settings", default="off,3,6", help="'off' or a blend in frames, comma-separated")
     ap.add_argument("--ease", type=int, default=0, help="ease reset jumps over this many frames first (0 = off)")
-    ap.add_argument("--modes", default="full", help="capture modes to evaluate")
-    ap.add_argument("--seeds", default="0,1", help="seeds (observations and key), each with every setting")
-    ap.add_argument("--max-frames", type=int, default=300)
-    ap.add_argument("--demo", action="store_true", help="also capture the demo clip in every setting")
-    ap.add_argument("--demo-only", action="store_true", help="only the demo runs, added to an existing --out JSON")
-    ap.add_argument("--out", default="experiments/results/foot_lock.json")
+    H.add_sweep_args(ap, "experiments/results/foot_lock.json", "setting")
     a = ap.parse_args(argv)
     try:
         modes, seeds = H.modes_and_seeds(a.modes, a.seeds)
