@@ -22,6 +22,8 @@ import platform
 import re
 import sys
 
+from mjxmocap.jsonio import dump_json
+
 # (figure, higher is better)
 TRACKING = (("success_rate", True), ("mean_frames_before_failure", True), ("mean_body_error_mm", False))
 CAPTURE = (("mpjpe_mm", False), ("pa_mpjpe_mm", False), ("e_s_mm", False), ("foot_sliding_mm", False),
@@ -124,9 +126,7 @@ def main(argv=None) -> int:
                "machine": {"host": platform.node(), "cpus": os.cpu_count(), "processor": platform.processor()},
                "command": " ".join(["python -m experiments.compare_judged", *given]),
                "comparison": res, "raw": {"a": a, "b": b}}  # fmt: skip
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        with open(args.out, "w") as f:
-            json.dump(doc, f, indent=1)
+        dump_json(args.out, doc, indent=1)  # a ratio to zero is null, not NaN
         print("wrote", args.out)
     return 0
 

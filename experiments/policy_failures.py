@@ -31,7 +31,6 @@ import os
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_enable_concurrency_optimized_scheduler=false")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -41,6 +40,7 @@ import numpy as np  # noqa: E402
 
 from mjxmocap.body import humanoid as hu  # noqa: E402
 from mjxmocap.body import skeleton as sk  # noqa: E402
+from mjxmocap.jsonio import dump_json  # noqa: E402
 from mjxmocap.physics import cphysics  # noqa: E402
 from mjxmocap.physics import env as envlib  # noqa: E402
 from mjxmocap.physics import evaluate as ev  # noqa: E402
@@ -163,9 +163,7 @@ def main(argv=None) -> int:
     args = argv if argv is not None else sys.argv[1:]
     res.update(command=" ".join(["python -m experiments.policy_failures", *args]),
                host=platform.node(), cpus=os.cpu_count(), device=str(jax.devices()[0]))  # fmt: skip
-    os.makedirs(os.path.dirname(a.out), exist_ok=True)
-    with open(a.out, "w") as f:
-        json.dump(res, f, indent=2)
+    dump_json(a.out, res)  # a statistic over no frames is null, not NaN
     print("wrote", a.out)
     return 0
 

@@ -37,10 +37,18 @@ def test_ratios_seed_by_seed(tmp_path):
 def test_cli_writes_json_and_rejects_bad_folders(tmp_path, capsys):
     a = _folder(tmp_path, "a", 50.0, {0: 100.0}, 0.9)
     b = _folder(tmp_path, "b", 55.0, {0: 95.0}, 0.9)
+    t = tmp_path / "a" / "policy_eval_mujoco_c_speed1.json"  # the baseline held no clip to the end
+    t.write_text(t.read_text().replace('"success_rate": 0.125', '"success_rate": 0.0'))
     out = tmp_path / "ab.json"
     assert cj.main([a, b, "--names", "shipped,candidate", "--out", str(out)]) == 0
-    doc = json.loads(out.read_text())
+
+    def strict(name):
+        raise ValueError(f"{name} in the JSON")
+
+    doc = json.loads(out.read_text(), parse_constant=strict)  # strict JSON: no NaN for the ratio to zero
     assert doc["b"]["name"] == "candidate" and doc["comparison"]["capture"]["mpjpe_mm"]["ratio_mean"] == 0.95
+    assert doc["comparison"]["tracking"]["heldout_clean@1x"]["success_rate"] == {
+        "a": 0.0, "b": 0.125, "ratio": None, "higher_is_better": True}  # fmt: skip
     (tmp_path / "empty").mkdir()
     assert cj.main([a, str(tmp_path / "empty")]) == 2
     assert cj.main([a, str(tmp_path / "missing")]) == 2

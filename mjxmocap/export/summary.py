@@ -38,8 +38,6 @@ Metrics of :func:`motion_quality` (lengths in mm):
 
 from __future__ import annotations
 
-import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +45,7 @@ import numpy as np
 from mjxmocap.body import skeleton as sk
 from mjxmocap.eval import metrics
 from mjxmocap.export import _checks
+from mjxmocap.jsonio import dump_json
 
 # Foot joints per side, in the order of skeleton.FOOT_JOINTS (l_ankle, r_ankle, l_foot, r_foot).
 LEFT_FOOT = (sk.JOINT_ID["l_ankle"], sk.JOINT_ID["l_foot"])
@@ -138,30 +137,6 @@ def motion_quality(joints, fps: float, contacts, floor_z: float = 0.0, *, shape=
     return out
 
 
-def to_jsonable(x):
-    """Plain Python for JSON: numpy / JAX scalars and arrays, tuples, Paths; non-finite floats -> None."""
-    if isinstance(x, dict):
-        return {str(k): to_jsonable(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [to_jsonable(v) for v in x]
-    if isinstance(x, Path):
-        return str(x)
-    if isinstance(x, str | bool | int) or x is None:
-        return x
-    if isinstance(x, float):
-        return x if math.isfinite(x) else None
-    if hasattr(x, "__array__"):
-        a = np.asarray(x)
-        if a.dtype.kind in "biuf":
-            return to_jsonable(a.tolist() if a.ndim else a.item())
-        if a.dtype.kind == "U":
-            return a.tolist()
-    raise TypeError(f"cannot write {type(x).__name__} to JSON: {x!r:.80}")
-
-
 def write_summary(path, summary: dict) -> Path:
     """Write ``summary`` as indented JSON (numpy types converted, NaN / inf as null); returns the path."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(to_jsonable(summary), indent=2, allow_nan=False) + "\n")
-    return path
+    return dump_json(path, summary)
