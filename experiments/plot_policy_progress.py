@@ -82,11 +82,12 @@ def heldout_evaluations(results_dir: str) -> list[dict]:
 BRANCH_GLOB = "policy_*M_eval_mujoco_c_speed1.json"
 
 
-def train_vs_heldout(results_dir: str, pattern: str = "policy_eval*.json") -> list[dict]:
+def train_vs_heldout(results_dir: str, pattern: str = "policy_eval*.json", per_step: bool = True) -> list[dict]:
     """One row per MuJoCo C evaluation of both splits: frames held, clean and noisy, train and held-out.
 
     ``pattern``: the files to read (default the shipped policies' evaluations; ``BRANCH_GLOB`` the
-    judged candidates')."""
+    judged candidates'). ``per_step``: one row per step count (a re-run keeps its first file);
+    False keeps every file, for candidates of different recipes at the same steps (an A/B)."""
     out = []
     for path in sorted(glob.glob(os.path.join(results_dir, pattern))):
         with open(path) as f:
@@ -103,7 +104,7 @@ def train_vs_heldout(results_dir: str, pattern: str = "policy_eval*.json") -> li
         row = {"file": os.path.basename(path), "steps_m": steps / 1e6}
         row.update({n: splits[n]["overall"]["mean_frames_before_failure"] for n in names})
         out.append(row)
-    return _first_per_step(out)
+    return _first_per_step(out) if per_step else sorted(out, key=lambda r: (r["steps_m"], r["file"]))
 
 
 def _finish(ax, ylabel: str, title: str) -> None:
@@ -172,7 +173,7 @@ def main(argv=None) -> int:
         meta = json.load(f)
     evals = heldout_evaluations(a.results)
     splits = train_vs_heldout(a.results)
-    branches = train_vs_heldout(a.results, BRANCH_GLOB)
+    branches = train_vs_heldout(a.results, BRANCH_GLOB, per_step=False)
     plot(meta, evals, a.out, splits, branches)
     for r in evals:
         cells = [f"{k} {r[k][1]:6.1f} mm" + (f" / {r[k][0]:5.1f} frames" if r[k][0] is not None else "")

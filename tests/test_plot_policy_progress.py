@@ -85,6 +85,11 @@ def test_train_vs_heldout_needs_both_splits_with_frames(tmp_path):
     assert [r["steps_m"] for r in ppp.train_vs_heldout(str(tmp_path))] == [10.0, 20.0]
     cands = ppp.train_vs_heldout(str(tmp_path), ppp.BRANCH_GLOB)
     assert [(r["steps_m"], r["train_clean"]) for r in cands] == [(25.0, 80.0)]
+    # an A/B: two recipes' candidates at the same steps are both kept (per_step=False)
+    (tmp_path / "policy_speeds_root_25.0M_eval_mujoco_c_speed1.json").write_text(json.dumps(both(25_000_000, 85.0)))
+    assert len(ppp.train_vs_heldout(str(tmp_path), ppp.BRANCH_GLOB)) == 1
+    cands = ppp.train_vs_heldout(str(tmp_path), ppp.BRANCH_GLOB, per_step=False)
+    assert [(r["steps_m"], r["train_clean"]) for r in cands] == [(25.0, 80.0), (25.0, 85.0)]
     meta = {"history": [{"step": 2_000_000, "episode/length": 40.0, "episode/mean_err": 6.0}]}
     out = tmp_path / "p.png"
     ppp.plot(meta, ppp.heldout_evaluations(str(tmp_path)), str(out), rows, cands)
