@@ -14,6 +14,10 @@
 # across CPUs: docs/MEASUREMENTS.md, "make demo on another CPU"), then
 #   python -m experiments.compare_judged runs/judge_shipped OUTDIR --names shipped,candidate --out JSON
 # prints B / A for every figure (capture and demo seed by seed).
+# The shipped side need not be re-run for every candidate on the same VM: its
+# figures reproduced to every digit kept (2026-12-22, 07:22 and 11:59 UTC, 2-core CPU),
+# so one shipped folder served the two arms of GPU round 11 (B / A:
+# compare_judged on the two candidates' folders).
 # Checked on the shipped policy with seed 0 (2026-12-22, 2-core CPU, 11 min).
 set -eu
 P=$1
