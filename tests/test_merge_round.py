@@ -33,6 +33,7 @@ def test_histories_join_in_order_and_earlier_rounds_stay():
     ([_call([12])], "gpu_rounds_a", "already has"),
     ([{"total_env_steps": 12, "wall_s": 1.0, "history": []}], "gpu_rounds_b", "no history"),
     ([], "gpu_rounds_b", "no call JSONs"),
+    ([{**_call([12, 14]), "total_env_steps": 13}], "gpu_rounds_b", "< its last step"),
 ])  # fmt: skip
 def test_bad_rounds_are_refused(calls, key, msg):
     base = {"history": [{"step": 10}], "gpu_rounds_a": []}

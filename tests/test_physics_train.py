@@ -81,6 +81,22 @@ def test_training_episode_metrics_reach_progress_without_evals(tmp_path):
     assert all(r["episode/sum_reward"] < 0 for r in rows)
 
 
+def test_a_run_that_logs_no_row_still_counts_its_steps_on_resume(tmp_path):
+    # Training metrics every 1e9 steps and no evals: no history row, yet the
+    # checkpoint must add the steps trained to those it resumed from.
+    cfg = _cfg()
+    cfg.ppo.num_timesteps, cfg.ppo.run_evals = 2**12, False
+    cfg.ppo.log_training_metrics, cfg.ppo.training_metrics_steps = True, 10**9
+    train.train(cfg, str(tmp_path / "a"), env=Reach(), log=lambda *_: None)
+    first = json.loads((tmp_path / "a" / "policy_latest.json").read_text())
+    assert first["history"] == [] and first["total_env_steps"] >= 2**12
+    _, summary = train.train(cfg, str(tmp_path / "b"), resume=str(tmp_path / "a" / "policy_latest.msgpack"),
+                             env=Reach(), log=lambda *_: None)  # fmt: skip
+    assert summary["total_env_steps"] == 2 * first["total_env_steps"]
+    second = json.loads((tmp_path / "b" / "policy_latest.json").read_text())
+    assert second["total_env_steps"] == 2 * first["total_env_steps"]
+
+
 def test_overrides_and_config_errors(tmp_path):
     cfg = train.apply_overrides(train.default_config(), ["ppo.num_envs=8", "data.mirror=false"])
     assert cfg.ppo.num_envs == 8 and cfg.data.mirror is False

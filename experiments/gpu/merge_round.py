@@ -45,10 +45,10 @@ def merge_round(base: dict, calls: list[dict], key: str, timeouts=None, notes=No
             raise MergeError(f"call {i + 1} has no history: did it train?")
         if h[0]["step"] <= last:
             raise MergeError(f"call {i + 1} starts at step {h[0]['step']}, not after {last}: out of order or repeated")
-        if c["total_env_steps"] != h[-1]["step"]:
-            raise MergeError(f"call {i + 1}: total_env_steps {c['total_env_steps']} != its last step {h[-1]['step']}")
+        if c["total_env_steps"] < h[-1]["step"]:  # more is fine: steps trained after the last logged row
+            raise MergeError(f"call {i + 1}: total_env_steps {c['total_env_steps']} < its last step {h[-1]['step']}")
         history += h
-        last = h[-1]["step"]
+        last = c["total_env_steps"]
         r = {"total_env_steps_after": c["total_env_steps"], "wall_s": round(float(c["wall_s"]), 1),
              "device": c.get("device"), "history_points": len(h)}  # fmt: skip
         if timeouts is not None:

@@ -435,7 +435,10 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         log(f"[{el:7.1f}s] {src:7s} steps {row['step']:>11,}  sps {sps:9.0f}  reward {reward:8.2f}  "
             f"ep_len {ep_len:6.1f}  mean_err {err_mm:6.1f} mm")  # fmt: skip
 
+    trained = [0]  # env steps of this run so far, as PPO reports them with each checkpoint
+
     def on_params(step, make_policy, params):
+        trained[0] = max(trained[0], int(step))
         meta = {**meta_base, "total_env_steps": int(step) + prior_steps, "wall_s": time.time() - t0,
                 "history": history}  # fmt: skip
         save_params(os.path.join(out_dir, "policy_latest.msgpack"), params, meta)
@@ -454,7 +457,10 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         log_training_metrics=bool(p.log_training_metrics), training_metrics_steps=int(p.training_metrics_steps),
         max_devices_per_host=int(p.max_devices_per_host) or None,
     )  # fmt: skip
-    summary = {**meta_base, "total_env_steps": (history[-1]["step"] if history else prior_steps),
+    # the steps PPO ran, not the last logged row: a short run may log no row (training metrics every
+    # ppo.training_metrics_steps), and its checkpoint must still count what it trained
+    steps = max(history[-1]["step"] if history else prior_steps, prior_steps + trained[0])
+    summary = {**meta_base, "total_env_steps": steps,
                "wall_s": time.time() - t0, "history": history}  # fmt: skip
     save_params(os.path.join(out_dir, "policy_latest.msgpack"), params, summary)
     return params, summary
