@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjxmocap.capture import pipeline as P
+from mjxmocap.jsonio import dump_json
 from mjxmocap.models import evaluate as lifteval
 from mjxmocap.models import train_denoiser as td
 from mjxmocap.models import train_vae as tv
@@ -126,8 +127,7 @@ def read_result(path: str) -> dict:
 
 def write_updated(res: dict, out: str) -> None:
     """Write back a result that ``--demo-only`` added to (its command and machine stay the first run's)."""
-    with open(out, "w") as f:
-        json.dump(res, f, indent=1)
+    dump_json(out, res, indent=1)
     print("wrote", out)
 
 
@@ -139,9 +139,7 @@ def write_result(res: dict, out: str, module: str, argv, t0: float, plot) -> Non
                         "devices": [str(d) for d in jax.devices()]},
                weights=json.load(open(os.path.join(P.REPO, "assets", "weights.json"))),
                wall_s=time.time() - t0)  # fmt: skip
-    os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
-    with open(out, "w") as f:
-        json.dump(res, f, indent=1)
+    dump_json(out, res, indent=1)
     plot(res, os.path.splitext(out)[0] + ".png")
     print("wrote", out)
 

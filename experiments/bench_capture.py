@@ -24,7 +24,6 @@ import os
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_enable_concurrency_optimized_scheduler=false")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -34,6 +33,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mjxmocap.capture import pipeline as P  # noqa: E402
+from mjxmocap.jsonio import dump_json  # noqa: E402
 from mjxmocap.motion.bank import MotionBank  # noqa: E402
 from mjxmocap.vision import features as feat  # noqa: E402
 from mjxmocap.vision import synthetic as syn  # noqa: E402
@@ -120,9 +120,7 @@ def _writer(a, argv, models, T, smooth_sigma: float):
                                     for r in rows if r["batch"] == 1},
         }  # fmt: skip
         out = a.out or os.path.join(P.REPO, "experiments", "results", f"bench_capture_{jax.default_backend()}.json")
-        os.makedirs(os.path.dirname(out), exist_ok=True)
-        with open(out, "w") as f:
-            json.dump(res, f, indent=2)
+        dump_json(out, res)
         print("wrote", out, flush=True)
 
     return write

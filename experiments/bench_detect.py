@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
-import json
 import multiprocessing
 import os
 import platform
@@ -38,6 +37,7 @@ import time
 
 import numpy as np
 
+from mjxmocap.jsonio import dump_json
 from mjxmocap.video import detect as vdet
 from mjxmocap.video import io as vio
 
@@ -155,9 +155,7 @@ def main(argv=None) -> int:
         "machine": {"platform": platform.platform(), "host": platform.node(), "cpu_count": os.cpu_count()},
         "wall_s": time.time() - t_all,
     }  # fmt: skip
-    os.makedirs(os.path.dirname(a.out), exist_ok=True)
-    with open(a.out, "w") as f:
-        json.dump(res, f, indent=1)
+    dump_json(a.out, res, indent=1)
     print(f"wrote {a.out}")
     return 0
 

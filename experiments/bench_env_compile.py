@@ -13,7 +13,6 @@ for the tracked bodies, what env.data_at does now). Writes
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -24,6 +23,7 @@ import jax.numpy as jnp
 from mujoco import mjx
 
 from mjxmocap.body import humanoid as hu
+from mjxmocap.jsonio import dump_json
 from mjxmocap.physics import env as envlib
 from mjxmocap.physics import reference as reflib
 from mjxmocap.physics import train as trainlib
@@ -79,9 +79,7 @@ def main(argv=None):
     for row in res["variants"].values():
         row["compile_ratio_to_forward"] = row["compile_s"] / base["compile_s"]
         row["step_ratio_to_forward"] = row["step_ms"] / base["step_ms"]
-    os.makedirs(os.path.dirname(out), exist_ok=True)
-    with open(out, "w") as f:
-        json.dump(res, f, indent=2)
+    dump_json(out, res)
     print("wrote", out)
 
 

@@ -24,7 +24,6 @@ import os
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_enable_concurrency_optimized_scheduler=false")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
@@ -36,6 +35,7 @@ import numpy as np  # noqa: E402
 from experiments.bench_capture import synthetic_windows  # noqa: E402
 from mjxmocap import parallel  # noqa: E402
 from mjxmocap.capture import pipeline as P  # noqa: E402
+from mjxmocap.jsonio import dump_json  # noqa: E402
 
 
 def capture_row(models, params, cfg, kw, cw, camera, n: int, per_device: int, repeats: int) -> dict:
@@ -112,9 +112,7 @@ def main(argv=None) -> int:
             base = next((r[rate] for r in rows if r["devices"] == 1), None)
             for r in rows:
                 r["efficiency"] = r[rate] / (r["devices"] * base) if base else None
-        os.makedirs(os.path.dirname(out), exist_ok=True)
-        with open(out, "w") as f:
-            json.dump(res, f, indent=2)
+        dump_json(out, res)
 
     if not a.skip_capture:
         models, params = P.load_models(**P.default_model_paths())

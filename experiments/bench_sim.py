@@ -15,7 +15,6 @@ pelvis fell below 0.5 m is reported as unstable. Writes
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import sys
@@ -29,6 +28,7 @@ from mujoco import mjx
 from mujoco import rollout as mj_rollout
 
 from mjxmocap.body import humanoid as hu
+from mjxmocap.jsonio import dump_json
 
 VARIANTS = {
     # name: overrides of humanoid.default_config()
@@ -127,8 +127,7 @@ def main(argv=None):
     os.makedirs(os.path.dirname(out), exist_ok=True)
 
     def dump():  # after every entry, so a run cut short still leaves its figures
-        with open(out, "w") as f:
-            json.dump(results, f, indent=2)
+        dump_json(out, results)
 
     base = hu.build()
     for b in batches:

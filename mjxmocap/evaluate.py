@@ -42,7 +42,6 @@ import os
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_enable_concurrency_optimized_scheduler=false")
 
 import argparse  # noqa: E402
-import json  # noqa: E402
 import platform  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -57,6 +56,7 @@ from mjxmocap.capture import pipeline as P  # noqa: E402
 from mjxmocap.capture import post  # noqa: E402
 from mjxmocap.config import EASE_SIDES  # noqa: E402
 from mjxmocap.eval import metrics as M  # noqa: E402
+from mjxmocap.jsonio import dump_json  # noqa: E402
 from mjxmocap.physics import cphysics  # noqa: E402
 from mjxmocap.vision import features as feat  # noqa: E402
 
@@ -375,9 +375,7 @@ def main(argv=None) -> int:
            "foot_lock": a.foot_lock, "foot_lock_blend": a.foot_lock_blend,
            "end_padding": a.end_padding, "mujoco_warnings": dict(warned),
            "modes": results}  # fmt: skip
-    os.makedirs(os.path.dirname(out), exist_ok=True)
-    with open(out, "w") as f:
-        json.dump(doc, f, indent=2)
+    dump_json(out, doc)
     print("wrote", out)
     return 0
 

@@ -2,7 +2,9 @@
 
 Python's ``json`` writes ``NaN``, which strict readers (``jq``, JavaScript,
 most JSON libraries) refuse; a figure that is undefined (a ratio to zero, a
-statistic over no frames) is ``null`` in every file the project writes.
+statistic over no frames) is ``null`` in every results file the project
+writes (the evaluations, the benchmarks, the experiment sweeps, a capture's
+``summary.json``).
 Light on purpose (numpy only): the experiment scripts that only compare
 JSON files import it without jax.
 """

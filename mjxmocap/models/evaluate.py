@@ -38,6 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjxmocap.eval import metrics as mt
+from mjxmocap.jsonio import dump_json
 from mjxmocap.models import denoiser as dn
 from mjxmocap.models import train_denoiser as td
 from mjxmocap.models import train_vae as tv
@@ -169,9 +170,7 @@ def main(argv=None):
             "network (not a separately trained model)."
         ),
     )
-    os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
-    with open(a.out, "w") as f:
-        json.dump(res, f, indent=2)
+    dump_json(a.out, res)
     print(f"wrote {a.out}")
 
 

@@ -34,6 +34,7 @@ import numpy as np
 
 from mjxmocap.body import humanoid as hu
 from mjxmocap.eval import metrics as M
+from mjxmocap.jsonio import dump_json
 from mjxmocap.physics import cphysics
 from mjxmocap.physics import env as envlib
 from mjxmocap.physics import reference as reflib
@@ -265,9 +266,7 @@ def main(argv=None):
         print(cphysics.warnings_line(warned) + " (the 0.25 m rule then ends that episode)")
     args = argv if argv is not None else sys.argv[1:]
     res["command"] = " ".join(["python -m mjxmocap.physics.evaluate", *args])
-    os.makedirs(os.path.dirname(a.out), exist_ok=True)
-    with open(a.out, "w") as f:
-        json.dump(res, f, indent=2)
+    dump_json(a.out, res)
     print("wrote", a.out)
     return 0
 
