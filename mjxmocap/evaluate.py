@@ -185,11 +185,7 @@ def evaluate_mode(models, params, clips, cfg, batch: int, seed: int = 0, log=pri
     W, S = models.window, int(cfg.stride)
     rows, t_compile, t_run, frames = [], None, 0.0, 0
     # the output eased across reset jumps and planted feet held (capture.post), scored as a user gets it
-    ease = lock = None
-    if int(cfg.ease_frames) > 0:
-        ease = post.make_ease_stage(models.spec, int(cfg.ease_frames), str(cfg.ease_side))
-    if bool(cfg.foot_lock):
-        lock = post.make_lock_stage(models.spec, int(cfg.foot_lock_blend))
+    ease, lock = post.make_stages(models.spec, cfg)
     for b0 in range(0, len(clips), batch):
         group = clips[b0 : b0 + batch]
         kp, cf, cams = _batch_inputs(group, W, S, end_padding)

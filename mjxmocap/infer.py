@@ -306,16 +306,15 @@ def run(args, log=print) -> dict:
         log(f"  warning: {warnings[-1]}")
     o, seen30 = P.unsegment({k: np.asarray(v) for k, v in out.items()}, segs, T, S)
     eased30 = np.zeros(T, bool)
-    if int(cfg.ease_frames) > 0:
+    ease, lock = post.make_stages(models.spec, cfg)  # each compiles when it first runs, in its stage
+    if ease is not None:
         with stage("ease reset jumps", timings, log):
-            ease = post.make_ease_stage(models.spec, int(cfg.ease_frames), str(cfg.ease_side))
             o, eased30, n_jumps = ease(o, seen30)
             log(f"  {n_jumps} resets eased over {int(cfg.ease_frames)} frames {cfg.ease_side} each: "
                 f"{100 * eased30[seen30].mean():.1f} % of the frames are eased, not simulated")  # fmt: skip
     locked30, lock_left = np.zeros((T, 2), bool), None
-    if bool(cfg.foot_lock):
+    if lock is not None:
         with stage("lock planted feet", timings, log):
-            lock = post.make_lock_stage(models.spec, int(cfg.foot_lock_blend))
             o, locked30, lock_left = lock(o, seen30)
             log(f"  {100 * locked30.any(-1)[seen30].mean():.1f} % of the frames have a foot locked (not simulated "
                 f"there); left over where the legs could not reach: mean {lock_left['mean_mm']:.1f} mm, "

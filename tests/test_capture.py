@@ -693,6 +693,14 @@ def test_post_capture_stages_as_infer_and_evaluate_run_them():
         post.make_lock_stage(spec, -1)
     with pytest.raises(ValueError, match="ease"):
         post.make_ease_stage(spec, -2)
+    # make_stages: what a capture config turns on, the two sharing one FK, the same outputs
+    from ml_collections import ConfigDict
+
+    cfg = ConfigDict({"ease_frames": 4, "ease_side": "before", "foot_lock": True, "foot_lock_blend": 3})
+    se, sl = post.make_stages(spec, cfg)
+    np.testing.assert_array_equal(se(out, seen)[0]["joints"], ge["joints"])
+    np.testing.assert_array_equal(sl(out, seen)[0]["joints"], got["joints"])
+    assert post.make_stages(spec, ConfigDict(dict(cfg, ease_frames=0, foot_lock=False))) == (None, None)
 
 
 # -- the CLI end to end on a few seconds of the bundled clip ----------------------------

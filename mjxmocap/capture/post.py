@@ -15,6 +15,7 @@ clip's output (numpy in, numpy out; the input dict is not changed):
     out, eased, n_jumps = ease(out, observed)
     lock = make_lock_stage(spec, blend=3)
     out, locked, left_mm = lock(out, observed)
+    ease, lock = make_stages(spec, cfg)  # the ones cfg turns on (else None), sharing one FK program
 
 ``out`` holds the capture's stitched per-frame arrays: ``qpos`` [T, nq],
 ``joints`` [T, 24, 3], ``success`` [T], ``contacts`` [T, 2] and optionally
@@ -49,12 +50,14 @@ def _jumps(out: dict, observed) -> np.ndarray:
     return E.reset_jumps(np.asarray(out["success"]).astype(bool), observed)
 
 
-def make_ease_stage(spec: hu.HumanoidSpec, frames: int, side: str = "before"):
-    """``ease(out, observed) -> (out, eased [T] bool, n_jumps)``: reset jumps eased over ``frames`` frames."""
+def make_ease_stage(spec: hu.HumanoidSpec, frames: int, side: str = "before", bodies=None):
+    """``ease(out, observed) -> (out, eased [T] bool, n_jumps)``: reset jumps eased over ``frames`` frames.
+
+    ``bodies``: a jitted ``ease.make_bodies(spec)`` to share with another stage (else its own)."""
     if frames < 0:
         raise ValueError(f"ease frames must be >= 0, got {frames}")
     ease_fn = jax.jit(E.make_ease(spec, int(frames), str(side)))
-    bodies = jax.jit(E.make_bodies(spec))
+    bodies = bodies or jax.jit(E.make_bodies(spec))
 
     def ease(out: dict, observed):
         observed = np.asarray(observed, bool)
@@ -66,16 +69,17 @@ def make_ease_stage(spec: hu.HumanoidSpec, frames: int, side: str = "before"):
     return ease
 
 
-def make_lock_stage(spec: hu.HumanoidSpec, blend: int = 3):
+def make_lock_stage(spec: hu.HumanoidSpec, blend: int = 3, bodies=None):
     """``lock(out, observed) -> (out, locked [T, 2] bool, left_mm)``: planted feet held still.
 
     ``left_mm``: {"mean_mm", "max_mm"} over the locked frames, how far the legs
     left a point from where it was asked to be (0 where nothing was locked).
+    ``bodies``: as for :func:`make_ease_stage`.
     """
     if blend < 0:
         raise ValueError(f"foot-lock blend must be >= 0 frames, got {blend}")
     lock_fn = jax.jit(FL.make_foot_lock(spec, int(blend)))
-    bodies = jax.jit(E.make_bodies(spec))
+    bodies = bodies or jax.jit(E.make_bodies(spec))
 
     def lock(out: dict, observed):
         observed = np.asarray(observed, bool)
@@ -89,3 +93,12 @@ def make_lock_stage(spec: hu.HumanoidSpec, blend: int = 3):
         return _refresh(out, q, changed, bodies), np.asarray(locked), left_mm
 
     return lock
+
+
+def make_stages(spec: hu.HumanoidSpec, cfg):
+    """(ease or None, lock or None): the stages a capture config turns on (``ease_frames`` > 0,
+    ``ease_side``; ``foot_lock``, ``foot_lock_blend``), sharing one compiled FK (1.9 s each on the 2-core CPU)."""
+    bodies = jax.jit(E.make_bodies(spec))
+    ease = make_ease_stage(spec, int(cfg.ease_frames), str(cfg.ease_side), bodies) if int(cfg.ease_frames) > 0 else None
+    lock = make_lock_stage(spec, int(cfg.foot_lock_blend), bodies) if bool(cfg.foot_lock) else None
+    return ease, lock
