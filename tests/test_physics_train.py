@@ -97,6 +97,27 @@ def test_a_run_that_logs_no_row_still_counts_its_steps_on_resume(tmp_path):
     assert second["total_env_steps"] == 2 * first["total_env_steps"]
 
 
+def test_adaptive_kl_moves_the_learning_rate_and_fixed_keeps_it(tmp_path):
+    # Brax's adaptive-KL rule: a KL far under desired_kl / 2 raises the rate to
+    # lr_max, one far over 2 x desired_kl lowers it to lr_min; "fixed" keeps it.
+    def rates(**ppo):
+        cfg = _cfg()
+        cfg.ppo.num_timesteps, cfg.ppo.run_evals = 2**13, False
+        cfg.ppo.log_training_metrics, cfg.ppo.training_metrics_steps = True, 2048
+        for k, v in ppo.items():
+            cfg.ppo[k] = v
+        _, summary = train.train(cfg, str(tmp_path / str(len(ppo)) / str(sorted(ppo.items()))), env=Reach(),
+                                 log=lambda *_: None)  # fmt: skip
+        return [r["episode/learning_rate"] for r in summary["history"] if "episode/learning_rate" in r]
+
+    fixed = rates(learning_rate=1e-3)
+    assert fixed and all(r == pytest.approx(1e-3) for r in fixed)
+    up = rates(lr_schedule="adaptive_kl", learning_rate=1e-3, desired_kl=1e3, lr_min=1e-4, lr_max=5e-3)
+    assert up[-1] == pytest.approx(5e-3), up
+    down = rates(lr_schedule="adaptive_kl", learning_rate=1e-3, desired_kl=1e-12, lr_min=1e-4, lr_max=5e-3)
+    assert down[-1] == pytest.approx(1e-4), down
+
+
 def test_overrides_and_config_errors(tmp_path):
     cfg = train.apply_overrides(train.default_config(), ["ppo.num_envs=8", "data.mirror=false"])
     assert cfg.ppo.num_envs == 8 and cfg.data.mirror is False
@@ -105,6 +126,9 @@ def test_overrides_and_config_errors(tmp_path):
     with pytest.raises(ValueError, match="key.sub=value"):
         train.apply_overrides(train.default_config(), ["ppo.num_envs"])
     assert train.main(["--config", str(tmp_path / "missing.py")]) == 2
+    cfg_file = str(Path(__file__).resolve().parents[1] / "experiments" / "train_policy_cpu.py")
+    assert train.main(["--config", cfg_file, "--set", "ppo.lr_schedule=cosine"]) == 2
+    assert train.main(["--config", cfg_file, "--set", "ppo.lr_schedule=adaptive_kl", "ppo.lr_max=1e-5"]) == 2
 
 
 def test_policy_export_drops_the_value_net_and_loads_back(tmp_path):

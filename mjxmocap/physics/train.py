@@ -164,6 +164,16 @@ def default_config() -> ConfigDict:
     c.ppo.num_minibatches = 16
     c.ppo.num_updates_per_batch = 4
     c.ppo.learning_rate = 3e-4
+    # How the step size moves: "fixed" keeps learning_rate; "adaptive_kl" is
+    # Brax's rule (the legged-robot PPO recipe): after each minibatch whose
+    # KL to the collecting policy passes 2 x desired_kl the rate is divided
+    # by 1.5, below desired_kl / 2 multiplied by 1.5, within [lr_min, lr_max];
+    # learning_rate is where it starts. The KL is Brax's kl_mean, summed over
+    # the action's dimensions (the history's episode/kl_mean).
+    c.ppo.lr_schedule = "fixed"
+    c.ppo.desired_kl = 0.02
+    c.ppo.lr_min = 1e-6
+    c.ppo.lr_max = 3e-4
     c.ppo.entropy_cost = 1e-3
     c.ppo.discounting = 0.97
     c.ppo.gae_lambda = 0.95
@@ -381,6 +391,22 @@ def restore_params(cfg: ConfigDict, obs_size: int, action_size: int, resume: str
     return params
 
 
+LR_SCHEDULES = {"fixed": "NONE", "adaptive_kl": "ADAPTIVE_KL"}
+
+
+def lr_schedule(p: ConfigDict) -> str:
+    """Brax's name for ``ppo.lr_schedule``, checked with the rate bounds; ValueError if bad."""
+    if p.lr_schedule not in LR_SCHEDULES:
+        raise ValueError(f"ppo.lr_schedule {p.lr_schedule!r}: expected one of {sorted(LR_SCHEDULES)}")
+    if p.lr_schedule == "adaptive_kl":
+        if not 0 < float(p.lr_min) <= float(p.learning_rate) <= float(p.lr_max):
+            raise ValueError(f"ppo.lr_schedule adaptive_kl needs 0 < lr_min <= learning_rate <= lr_max, got "
+                             f"{p.lr_min}, {p.learning_rate}, {p.lr_max}")  # fmt: skip
+        if not float(p.desired_kl) > 0:
+            raise ValueError(f"ppo.desired_kl must be > 0, got {p.desired_kl}")
+    return LR_SCHEDULES[p.lr_schedule]
+
+
 def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, clips=None, env=None,
           value_from: str | None = None):  # fmt: skip
     """Run PPO; returns (params, summary dict). Checkpoints go to out_dir.
@@ -444,6 +470,7 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         save_params(os.path.join(out_dir, "policy_latest.msgpack"), params, meta)
 
     p = cfg.ppo
+    schedule = lr_schedule(p)
     make_policy, params, _ = ppo.train(
         environment=env, num_timesteps=int(p.num_timesteps), num_envs=int(p.num_envs),
         episode_length=int(p.episode_length), wrap_env_fn=wrap_for_training, unroll_length=int(p.unroll_length),
@@ -455,7 +482,9 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         num_eval_envs=int(p.num_eval_envs), network_factory=network_factory(cfg), seed=int(cfg.seed),
         progress_fn=progress, policy_params_fn=on_params, restore_params=restore, run_evals=bool(p.run_evals),
         log_training_metrics=bool(p.log_training_metrics), training_metrics_steps=int(p.training_metrics_steps),
-        max_devices_per_host=int(p.max_devices_per_host) or None,
+        max_devices_per_host=int(p.max_devices_per_host) or None, learning_rate_schedule=schedule,
+        desired_kl=float(p.desired_kl), learning_rate_schedule_min_lr=float(p.lr_min),
+        learning_rate_schedule_max_lr=float(p.lr_max),
     )  # fmt: skip
     # the steps PPO ran, not the last logged row: a short run may log no row (training metrics every
     # ppo.training_metrics_steps), and its checkpoint must still count what it trained
@@ -480,6 +509,7 @@ def main(argv=None):
     try:
         cfg = apply_overrides(load_config_file(a.config), a.set)
         check_devices(cfg)
+        lr_schedule(cfg.ppo)
         if a.resume and not os.path.exists(a.resume):
             raise ValueError(f"--resume {a.resume!r} does not exist")
         if a.value_from and (not a.resume or not os.path.exists(a.value_from)):
