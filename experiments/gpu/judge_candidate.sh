@@ -15,9 +15,10 @@
 #   python -m experiments.compare_judged runs/judge_shipped OUTDIR --names shipped,candidate --out JSON
 # prints B / A for every figure (capture and demo seed by seed).
 # The shipped side need not be re-run for every candidate on the same VM: its
-# figures reproduced to every digit kept (2026-12-22, 07:22 and 11:59 UTC, 2-core CPU),
-# so one shipped folder served the two arms of GPU round 11 (B / A:
-# compare_judged on the two candidates' folders).
+# figures reproduced to every digit kept (2026-12-22, 07:22 and 11:59 UTC, 2-core CPU;
+# and on another VM on 2026-12-23), so one shipped folder served the two arms of GPU
+# rounds 11 and 12 (B / A: compare_judged on the two candidates' folders).
+# All of it takes about 16 min a policy on the 2-core CPU (2026-12-23).
 # Checked on the shipped policy with seed 0 (2026-12-22, 2-core CPU, 11 min).
 set -eu
 P=$1
