@@ -106,9 +106,15 @@ def test_adaptive_kl_moves_the_learning_rate_and_fixed_keeps_it(tmp_path):
         cfg.ppo.log_training_metrics, cfg.ppo.training_metrics_steps = True, 2048
         for k, v in ppo.items():
             cfg.ppo[k] = v
+        lines = []
         _, summary = train.train(cfg, str(tmp_path / str(len(ppo)) / str(sorted(ppo.items()))), env=Reach(),
-                                 log=lambda *_: None)  # fmt: skip
-        return [r["episode/learning_rate"] for r in summary["history"] if "episode/learning_rate" in r]
+                                 log=lines.append)  # fmt: skip
+        rows = [r for r in summary["history"] if "episode/learning_rate" in r]
+        # each training row's log line shows the step PPO took: its KL and rate
+        shown = [ln for ln in lines if " steps " in ln]
+        assert len(shown) == len(rows) and all(f"lr {r['episode/learning_rate']:.2e}" in ln and " kl " in ln
+                                               for r, ln in zip(rows, shown, strict=True)), shown  # fmt: skip
+        return [r["episode/learning_rate"] for r in rows]
 
     fixed = rates(learning_rate=1e-3)
     assert fixed and all(r == pytest.approx(1e-3) for r in fixed)

@@ -458,8 +458,12 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         reward = row.get("eval/episode_reward", row.get("episode/sum_reward", float("nan")))
         err_mm = 1000 * row.get(f"{src}/{'episode_' if src == 'eval' else ''}mean_err", float("nan")) / max(ep_len, 1)
         sps = row.get("training/sps", row.get("episode/sps", 0.0))
+        # PPO's step, where the row has it (training-metric rows): KL per update and the rate it ran at
+        kl = row.get("episode/kl_mean", row.get("training/kl_mean"))
+        lr = row.get("episode/learning_rate", row.get("training/learning_rate"))
+        step_size = (f"  kl {kl:6.3f}" if kl is not None else "") + (f"  lr {lr:.2e}" if lr is not None else "")
         log(f"[{el:7.1f}s] {src:7s} steps {row['step']:>11,}  sps {sps:9.0f}  reward {reward:8.2f}  "
-            f"ep_len {ep_len:6.1f}  mean_err {err_mm:6.1f} mm")  # fmt: skip
+            f"ep_len {ep_len:6.1f}  mean_err {err_mm:6.1f} mm{step_size}")  # fmt: skip
 
     trained = [0]  # env steps of this run so far, as PPO reports them with each checkpoint
 
