@@ -7,10 +7,10 @@ stayed at 0.063-0.068 per update; at 1.5e-4 it was 0.25-0.62 and training
 episodes got shorter (54-77 frames against 69-104). The step is already
 large, and at the fixed rate it has grown over the run (KL 0.033 at 59 M
 steps, 0.054 at 174 M, 0.068 at 264 M, as the action std narrowed 0.221 ->
-0.192; the training state's history), so this arm lets the KL set it (physics.train, ppo.lr_schedule):
-start at 5e-5, divide by 1.5 after a minibatch over 2 x desired_kl = 0.04,
-multiply by 1.5 under 0.01, kept within [5e-6, 1.5e-4]. An A/B of equal
-steps against the fixed rate:
+0.192; the training state's history), so this arm lets the KL set it
+(physics.train, ppo.lr_schedule): start at 5e-5, divide by 1.5 after a
+minibatch over 2 x desired_kl = 0.04, multiply by 1.5 under 0.01, kept
+within [5e-6, 1.5e-4]. An A/B of equal steps against the fixed rate:
 
     RESUME_FROM=assets/policy/training_state.msgpack LIFT=0 JC=0 MEM_AB=0.42 \
         CONFIG=experiments/train_policy_gpu_speeds_root.py \

@@ -100,14 +100,14 @@ def test_a_run_that_logs_no_row_still_counts_its_steps_on_resume(tmp_path):
 def test_adaptive_kl_moves_the_learning_rate_and_fixed_keeps_it(tmp_path):
     # Brax's adaptive-KL rule: a KL far under desired_kl / 2 raises the rate to
     # lr_max, one far over 2 x desired_kl lowers it to lr_min; "fixed" keeps it.
-    def rates(**ppo):
+    def rates(name, **ppo):
         cfg = _cfg()
         cfg.ppo.num_timesteps, cfg.ppo.run_evals = 2**13, False
         cfg.ppo.log_training_metrics, cfg.ppo.training_metrics_steps = True, 2048
         for k, v in ppo.items():
             cfg.ppo[k] = v
         lines = []
-        _, summary = train.train(cfg, str(tmp_path / str(len(ppo)) / str(sorted(ppo.items()))), env=Reach(),
+        _, summary = train.train(cfg, str(tmp_path / name), env=Reach(),
                                  log=lines.append)  # fmt: skip
         rows = [r for r in summary["history"] if "episode/learning_rate" in r]
         # each training row's log line shows the step PPO took: its KL and rate
@@ -116,11 +116,11 @@ def test_adaptive_kl_moves_the_learning_rate_and_fixed_keeps_it(tmp_path):
                                                for r, ln in zip(rows, shown, strict=True)), shown  # fmt: skip
         return [r["episode/learning_rate"] for r in rows]
 
-    fixed = rates(learning_rate=1e-3)
+    fixed = rates("fixed", learning_rate=1e-3)
     assert fixed and all(r == pytest.approx(1e-3) for r in fixed)
-    up = rates(lr_schedule="adaptive_kl", learning_rate=1e-3, desired_kl=1e3, lr_min=1e-4, lr_max=5e-3)
+    up = rates("up", lr_schedule="adaptive_kl", learning_rate=1e-3, desired_kl=1e3, lr_min=1e-4, lr_max=5e-3)
     assert up[-1] == pytest.approx(5e-3), up
-    down = rates(lr_schedule="adaptive_kl", learning_rate=1e-3, desired_kl=1e-12, lr_min=1e-4, lr_max=5e-3)
+    down = rates("down", lr_schedule="adaptive_kl", learning_rate=1e-3, desired_kl=1e-12, lr_min=1e-4, lr_max=5e-3)
     assert down[-1] == pytest.approx(1e-4), down
 
 
