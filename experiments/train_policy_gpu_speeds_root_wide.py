@@ -1,0 +1,37 @@
+"""The root recipe (train_policy_gpu_speeds_root.py) with twice the envs per PPO update.
+
+The recipe collects one 20-step unroll from each of 4,096 envs per update
+(82 k env steps) and takes 64 gradient steps on it (4 epochs of 16
+minibatches of 256 sequences). Two GPU rounds of step-size changes from the
+same recipe moved nothing beyond a checkpoint's spread (docs/MEASUREMENTS.md,
+"The learning-rate A/B" and "The adaptive-KL A/B": 1.5e-4 worse, an
+adaptive rate that settled at 1e-5 even), while training episodes kept
+growing (36 frames at 59 M steps, 99 at 264 M) and the held-out clips
+stayed at 55-60 frames. This arm halves the gradient steps per simulated
+step instead: 8,192 envs, minibatches of 512 sequences (16 per epoch, 4
+epochs), 164 k env steps per update, at the recipe's fixed 5e-5. Each
+gradient sees twice the clips and start frames, and the value targets come
+from twice the episodes. PHC's success fell sharply with fewer than ~3 k
+envs; whether more than 4 k helps here is what the A/B is for:
+
+    RESUME_FROM=assets/policy/training_state.msgpack LIFT=0 JC=0 MEM_AB=0.42 \
+        CONFIG=experiments/train_policy_gpu_speeds_root.py \
+        CONFIG_B=experiments/train_policy_gpu_speeds_root_wide.py bash experiments/gpu/train_round.sh 530
+
+The networks and observation are the recipe's, so it resumes the committed
+training state with its critic. Memory: 8,192 envs in 0.42 of an H100's
+memory is not yet checked on a GPU; if the B trainer fails to allocate,
+rerun it alone (no CONFIG_B, CONFIG= this file), which gives it 0.6.
+"""
+
+import os
+
+from mjxmocap.config import load_config_file
+
+
+def get_config():
+    here = os.path.dirname(os.path.abspath(__file__))
+    c = load_config_file(os.path.join(here, "train_policy_gpu_speeds_root.py")).unlock()
+    c.ppo.num_envs = 8192
+    c.ppo.batch_size = 512  # x 16 minibatches = 8,192 sequences: one unroll per env per update
+    return c.lock()
