@@ -7,7 +7,12 @@ Reads what the judge script wrote in each folder (the tracking evaluation at
 each speed, the capture per seed, the demo clip per seed with and without
 ``--calib``) and prints, for each figure, A, B and the ratio B / A. Capture
 and demo figures are compared seed by seed: the mean ratio over the seeds
-both folders have, and on how many of them B is lower. Lower is better for
+both folders have, and on how many of them B is lower. Tracking is also
+compared clip by clip (clips matched by name): on how many B holds longer
+or shorter, on how many its body error is lower, and the median of the
+clips' error ratios. A split's mean over its 8 held-out clips moves with
+one clip (GPU round 13: one 51-frame clip took a candidate's mean from
+122.9 to 142.0 mm); the paired counts do not. Lower is better for
 every figure except frames held or tracked and success, which the table
 marks with "+". Writes the JSON with both sides, the ratios and the machine.
 """
@@ -42,10 +47,12 @@ def read_judged(folder: str) -> dict:
     "demo": {seed: quality}, "calib": {seed: quality}}; missing parts are empty."""
     if not os.path.isdir(folder):
         raise ValueError(f"no such folder: {folder}")
-    out: dict = {"tracking": {}, "capture": {}, "demo": {}, "calib": {}}
+    out: dict = {"tracking": {}, "tracking_clips": {}, "capture": {}, "demo": {}, "calib": {}}
     for p in glob.glob(os.path.join(folder, "policy_eval_mujoco_c_speed*.json")):
         speed = re.search(r"speed([0-9.]+)\.json$", p).group(1)
-        out["tracking"][speed] = {k: v["overall"] for k, v in _load(p)["splits"].items()}
+        splits = _load(p)["splits"]
+        out["tracking"][speed] = {k: v["overall"] for k, v in splits.items()}
+        out["tracking_clips"][speed] = {k: {c["clip"]: c for c in v.get("clips", [])} for k, v in splits.items()}
     for p in glob.glob(os.path.join(folder, "capture_s*.json")):
         seed = re.search(r"capture_s(\d+)\.json$", p).group(1)
         out["capture"][seed] = _load(p)["modes"]["full"]["overall"]["sim"]
@@ -72,9 +79,26 @@ def _per_seed(a: dict, b: dict, figures) -> dict:
     return rows
 
 
+def _per_clip(a: dict, b: dict) -> dict | None:
+    """Clip-by-clip counts of one split: {clip: evaluate's row} for A and B (clips both hold)."""
+    names = sorted(set(a) & set(b))
+    if not names:
+        return None
+    fa = [float(a[n]["frames_before_failure"]) for n in names]
+    fb = [float(b[n]["frames_before_failure"]) for n in names]
+    ea = [float(a[n]["mean_body_error_mm"]) for n in names]
+    eb = [float(b[n]["mean_body_error_mm"]) for n in names]
+    ratios = sorted(y / x for x, y in zip(ea, eb, strict=True) if x)
+    mid = len(ratios) // 2
+    median = (ratios[mid] if len(ratios) % 2 else (ratios[mid - 1] + ratios[mid]) / 2) if ratios else float("nan")
+    frames, errors = list(zip(fa, fb, strict=True)), list(zip(ea, eb, strict=True))
+    return {"clips": len(names), "b_longer": sum(y > x for x, y in frames), "b_shorter": sum(y < x for x, y in frames),
+            "b_lower_error": sum(y < x for x, y in errors), "error_ratio_median": median}  # fmt: skip
+
+
 def compare(a: dict, b: dict) -> dict:
     """Ratios B / A of everything both judged folders hold."""
-    res: dict = {"tracking": {}, "capture": _per_seed(a["capture"], b["capture"], CAPTURE)}
+    res: dict = {"tracking": {}, "tracking_clips": {}, "capture": _per_seed(a["capture"], b["capture"], CAPTURE)}
     for speed in sorted(set(a["tracking"]) & set(b["tracking"]), key=float):
         for split in sorted(set(a["tracking"][speed]) & set(b["tracking"][speed])):
             x, y = a["tracking"][speed][split], b["tracking"][speed][split]
@@ -82,6 +106,10 @@ def compare(a: dict, b: dict) -> dict:
                 n: {"a": float(x[n]), "b": float(y[n]), "ratio": float(y[n]) / float(x[n]) if x[n] else float("nan"),
                     "higher_is_better": h}
                 for n, h in TRACKING if n in x and n in y}  # fmt: skip
+            ca, cb = a.get("tracking_clips", {}).get(speed, {}), b.get("tracking_clips", {}).get(speed, {})
+            paired = _per_clip(ca.get(split, {}), cb.get(split, {}))
+            if paired:
+                res["tracking_clips"][f"{split}@{speed}x"] = paired
     for kind in ("demo", "calib"):
         res[kind] = _per_seed(a[kind], b[kind], DEMO)
     return res
@@ -93,6 +121,10 @@ def _print(res: dict, names, log=print) -> None:
         cells = ", ".join(f"{n}{'+' if r['higher_is_better'] else ''} {r['a']:.4g} -> {r['b']:.4g} ({r['ratio']:.3f})"
                           for n, r in rows.items())  # fmt: skip
         log(f"  tracking {key}: {cells}")
+        c = res.get("tracking_clips", {}).get(key)
+        if c:
+            log(f"    per clip: B holds longer on {c['b_longer']}, shorter on {c['b_shorter']} of {c['clips']}; "
+                f"lower error on {c['b_lower_error']}, median error ratio {c['error_ratio_median']:.3f}")  # fmt: skip
     for kind in ("capture", "demo", "calib"):
         for n, r in res[kind].items():
             mark = "+" if r["higher_is_better"] else ""
@@ -125,7 +157,10 @@ def main(argv=None) -> int:
                "a": {"name": names[0], "folder": args.a}, "b": {"name": names[1], "folder": args.b},
                "machine": {"host": platform.node(), "cpus": os.cpu_count(), "processor": platform.processor()},
                "command": " ".join(["python -m experiments.compare_judged", *given]),
-               "comparison": res, "raw": {"a": a, "b": b}}  # fmt: skip
+               "comparison": res,
+               # the clips' rows stay in the tracking files (evaluate's JSONs); the overall figures come along
+               "raw": {k: {n: v for n, v in side.items() if n != "tracking_clips"}
+                       for k, side in (("a", a), ("b", b))}}  # fmt: skip
         dump_json(args.out, doc, indent=1)  # a ratio to zero is null, not NaN
         print("wrote", args.out)
     return 0

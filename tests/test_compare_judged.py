@@ -7,11 +7,13 @@ import pytest
 from experiments import compare_judged as cj
 
 
-def _folder(root, name, frames, mpjpe_by_seed, demo_success):
+def _folder(root, name, frames, mpjpe_by_seed, demo_success, clips=()):
     d = root / name
     d.mkdir()
     o = {"success_rate": 0.125, "mean_frames_before_failure": frames, "mean_body_error_mm": 128.0}
-    (d / "policy_eval_mujoco_c_speed1.json").write_text(json.dumps({"splits": {"heldout_clean": {"overall": o}}}))
+    rows = [{"clip": c, "frames_before_failure": f, "mean_body_error_mm": e} for c, f, e in clips]
+    split = {"overall": o, "clips": rows}
+    (d / "policy_eval_mujoco_c_speed1.json").write_text(json.dumps({"splits": {"heldout_clean": split}}))
     for s, m in mpjpe_by_seed.items():
         sim = {"mpjpe_mm": m, "pa_mpjpe_mm": 67.0, "success_frames": 0.93}
         (d / f"capture_s{s}.json").write_text(json.dumps({"modes": {"full": {"overall": {"sim": sim, "kin": {}}}}}))
@@ -54,3 +56,19 @@ def test_cli_writes_json_and_rejects_bad_folders(tmp_path, capsys):
     assert cj.main([a, str(tmp_path / "missing")]) == 2
     assert cj.main([a, b, "--names", "one"]) == 2
     assert "error:" in capsys.readouterr().err
+
+
+def test_tracking_is_also_paired_clip_by_clip(tmp_path):
+    # B's mean error is worse only through one clip: the paired counts show the rest
+    clips_a = [("walk", 60, 100.0), ("jog", 20, 140.0), ("zombie", 51, 60.0), ("dance", 24, 190.0)]
+    clips_b = [("walk", 70, 90.0), ("jog", 20, 130.0), ("zombie", 51, 140.0), ("spin", 5, 1.0)]
+    a = _folder(tmp_path, "a", 50.0, {0: 100.0}, 0.9, clips=clips_a)
+    b = _folder(tmp_path, "b", 52.0, {0: 100.0}, 0.9, clips=clips_b)
+    res = cj.compare(cj.read_judged(a), cj.read_judged(b))
+    c = res["tracking_clips"]["heldout_clean@1x"]
+    # "dance" and "spin" have no partner: three clips compared
+    assert c == {"clips": 3, "b_longer": 1, "b_shorter": 0, "b_lower_error": 2,
+                 "error_ratio_median": pytest.approx(130 / 140)}  # fmt: skip
+    lines = []
+    cj._print(res, ["a", "b"], log=lines.append)
+    assert any("per clip: B holds longer on 1, shorter on 0 of 3; lower error on 2" in ln for ln in lines)
