@@ -363,3 +363,53 @@ def test_reset_state_equals_mujoco_forward(standing_env):
     info = env.reset(jax.random.PRNGKey(0)).info
     observe = jax.jit(env._observe)
     np.testing.assert_allclose(observe(ours, info), observe(full, info), atol=1e-4)
+
+
+def _elbow_swing_env(feedforward):
+    """A standing clip whose elbows bend and straighten once a second (0 -> 1.2 rad), MuJoCo C."""
+    from mjxmocap.body import rotations as rot
+    from mjxmocap.body import skeleton as sk
+
+    root, rm = reflib.standing_clip(60)
+    t = np.arange(60) / 30.0
+    bend = 0.6 * (1 - np.cos(2 * np.pi * t))  # peak speed 3.8 rad/s
+    for name, sign in (("l_elbow", -1.0), ("r_elbow", 1.0)):  # elbow z < 0 bends the left one
+        aa = np.zeros((60, 3), np.float32)
+        aa[:, 2] = sign * bend
+        rm[:, sk.JOINT_ID[name]] = np.asarray(rot.axis_angle_to_matrix(jnp.asarray(aa)))
+    cfg = envlib.default_config().copy_and_resolve_references()
+    cfg.noise.enabled = False
+    cfg.init_hinge_noise = 0.0
+    cfg.physics, cfg.c_threads = "mujoco_c", 1
+    cfg.velocity_feedforward = feedforward
+    spec = hu.build(cfg.humanoid)
+    ref = reflib.build_reference(spec, [(root.astype(np.float32), rm.astype(np.float32))])
+    return envlib.TrackingEnv(ref, cfg, spec)
+
+
+def test_velocity_feedforward_lets_the_servos_keep_up_with_a_moving_reference():
+    """Zero residual on swinging elbows: with feed-forward the hinges lag the reference less, and the
+    PD target is the reference plus kv / kp times its central-difference velocity."""
+    errs = {}
+    for ff in (0.0, 1.0):
+        env = _elbow_swing_env(ff)
+        reset, step = jax.jit(env.reset), jax.jit(env.step)
+        s = reset(jax.random.PRNGKey(0))
+        s = s.replace(info={**s.info, "frame": jnp.int32(0)})
+        hinge = np.asarray(env._hinge_q)
+        ref_q = np.asarray(env.ref.qpos)
+        e = []
+        for _ in range(45):
+            s = step(s, jnp.zeros(env.action_size))
+            f = int(s.info["frame"])
+            e.append(np.abs(np.asarray(s.pipeline_state.qpos)[hinge] - ref_q[f, hinge]).max())
+        errs[ff] = float(np.sqrt(np.mean(np.square(e))))
+        if ff:
+            # the target of the last step (frame f): reference + kv/kp x central velocity, clipped to the ranges
+            qv = np.asarray(env.ref.qvel)[:, np.asarray(env._hinge_d)]
+            want = np.clip(ref_q[f, hinge] + np.asarray(env._lead) * 0.5 * (qv[f - 1] + qv[f]),
+                           np.asarray(env._lo), np.asarray(env._hi))  # fmt: skip
+            got = np.asarray(s.pipeline_state.ctrl)[np.asarray(env._act_of_hinge)]
+            np.testing.assert_allclose(got, want, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(env._lead), 0.1, rtol=1e-6)  # kd / kp = 0.1 s on every joint
+    assert errs[1.0] < 0.6 * errs[0.0], errs

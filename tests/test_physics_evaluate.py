@@ -76,6 +76,11 @@ def test_cli_runs_pd_baseline_on_heldout_and_rejects_a_missing_policy(tmp_path, 
     assert "not found" in capsys.readouterr().err
     assert ev.main(["--speed", "0", "--out", str(out)]) == 2  # a clear error, before any policy is loaded
     assert "--speed must be > 0" in capsys.readouterr().err
+    for bad, says in (("no_such=1", "has no key 'no_such'"), ("velocity_feedforward", "key.sub=value"),
+                      ("velocity_feedforward=fast", "could not convert")):  # fmt: skip
+        assert ev.main(["--set", bad, "--out", str(out)]) == 2
+        assert says in capsys.readouterr().err
+    assert res["env_overrides"] == []  # the env as the policy trained, and the file says so
     assert res["speed"] == 1.0  # the default plays clips as recorded, and the file says so
 
 

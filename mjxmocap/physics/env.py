@@ -39,6 +39,14 @@ def default_config() -> ConfigDict:
     c.c_threads = 0
     # PD target = reference hinge angle + action_scale * a, a in [-1, 1].
     c.action_scale = 0.5  # a is clipped to [-1, 1]
+    # Velocity feed-forward in the PD target (0 = off: every policy so far
+    # trained without it). A position servo's torque is kp (target - q) - kv
+    # qdot: it damps towards standing still, so it lags a moving reference by
+    # about kv / kp (0.1 s, 3 frames, for every joint here). The target
+    # q_ref + f (kv / kp) qdot_ref makes it kp (q_ref - q) + kv (f qdot_ref -
+    # qdot): at f = 1 a PD on the reference's motion. qdot_ref is the
+    # reference's central difference at the target frame.
+    c.velocity_feedforward = 0.0
     c.ref_lookahead = 2  # reference frames t+1 .. t+k in the observation
     c.termination_distance = 0.25  # m, any body (PHC training rule)
     c.init_hinge_noise = 0.02  # rad on the reference state at reset
@@ -163,6 +171,9 @@ class TrackingEnv(brax_base.Env):
         self._act_of_hinge = act
         self._dof_of_act = np.zeros(s.model.nu, np.int32)
         self._dof_of_act[act] = self._hinge_d
+        # kv / kp of each hinge's servo (position actuator: gainprm[0] = kp, biasprm[2] = -kv)
+        m = s.model
+        self._lead = jnp.asarray(-m.actuator_biasprm[act, 2] / m.actuator_gainprm[act, 0], jnp.float32)
         rng = np.asarray(s.hinge_range).reshape(-1, 2)
         self._lo, self._hi = jnp.asarray(rng[:, 0]), jnp.asarray(rng[:, 1])
         self._offsets = jnp.asarray(sk.scaled_offsets(s.shape), jnp.float32)
@@ -225,7 +236,11 @@ class TrackingEnv(brax_base.Env):
         f_next = jnp.minimum(f + 1, end)
         target_q = self._noisy_qpos(info, f_next)
         action = jnp.clip(action, -1.0, 1.0)
-        target = jnp.clip(target_q[self._hinge_q] + self.cfg.action_scale * action, self._lo, self._hi)
+        base = target_q[self._hinge_q]
+        if self.cfg.velocity_feedforward:  # static: fixed when the env is built
+            qdot = 0.5 * (self.ref.qvel[f] + self.ref.qvel[f_next])[self._hinge_d]
+            base = base + self.cfg.velocity_feedforward * self._lead * qdot
+        target = jnp.clip(base + self.cfg.action_scale * action, self._lo, self._hi)
         ctrl = jnp.zeros(self.spec.model.nu).at[self._act_of_hinge].set(target)
         d0 = state.pipeline_state
         d = self._simulate(d0, ctrl)

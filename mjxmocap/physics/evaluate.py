@@ -33,6 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjxmocap.body import humanoid as hu
+from mjxmocap.config import apply_overrides
 from mjxmocap.eval import metrics as M
 from mjxmocap.jsonio import dump_json
 from mjxmocap.physics import cphysics
@@ -168,7 +169,7 @@ def _overall(rows):
 
 def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0, log=print,
              pd_only: bool = False, physics: str = "mjx", ground_feet: bool | None = None,
-             cut_unsupported: bool | None = None, speed: float = 1.0) -> dict:  # fmt: skip
+             cut_unsupported: bool | None = None, speed: float = 1.0, env_set: tuple = ()) -> dict:  # fmt: skip
     """pd_only: zero residual (PD servos on the reference alone, the policy's
     env config): the baseline that shows what the policy adds. physics: the
     engine the humanoid runs on, "mjx" (what the capture uses; the default
@@ -178,10 +179,20 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
     cut_unsupported: judge the trackable segments of clips with stretches no
     flat floor holds (train.load_clips, data.max_unsupported_s) or whole
     clips; None = as the policy was trained. speed: every clip played that
-    many times as fast (1 = as recorded, whatever the policy trained on)."""
+    many times as fast (1 = as recorded, whatever the policy trained on).
+    env_set: overrides ``key=value`` of the env config the policy trained
+    with (e.g. ``velocity_feedforward=1`` with pd_only: what a servo change
+    does before any policy trains on it)."""
     if not speed > 0:
         raise ValueError(f"--speed must be > 0, got {speed}")
     cfg, params, obs_size, act_size, meta = load_policy(policy_path)
+    if env_set:
+        try:
+            cfg.env = apply_overrides(cfg.env, list(env_set))
+        except (KeyError, AttributeError) as e:
+            raise ValueError(f"--set: the env config (physics.env.default_config) has no key {e.args[0]!s}") from None
+        except ValueError as e:
+            raise ValueError(f"--set: {e}") from None
     policy = trainlib.make_policy_fn(cfg, params, obs_size, act_size, deterministic=True)
     if pd_only:
         policy = lambda obs, key: (jnp.zeros(obs.shape[:-1] + (act_size,)), {})  # noqa: E731
@@ -198,7 +209,7 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
                "cut_unsupported_s": float(cfg.data.max_unsupported_s), "speed": float(speed),
                "helper_forces": "none (the env has no residual root force)", "device": str(jax.devices()[0]),
                "host": platform.node(), "success_rule": f"mean body distance <= {SUCCESS_DISTANCE} m on every frame",
-               "splits": {}}  # fmt: skip
+               "env_overrides": list(env_set), "splits": {}}  # fmt: skip
     for split in splits:
         dcfg = cfg.copy_and_resolve_references()
         dcfg.data.split = split
@@ -250,6 +261,8 @@ def main(argv=None):
                          "(train.load_clips; default: as the policy was trained)")  # fmt: skip
     ap.add_argument("--speed", type=float, default=1.0,
                     help="play every clip this many times as fast (e.g. 1.25; default 1: as recorded)")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="override the policy's env config, e.g. velocity_feedforward=1 (env.default_config)")
     ap.add_argument("--out", default=None, help="default experiments/results/policy_eval[_pd_only].json")
     a = ap.parse_args(argv)
     if a.out is None:
@@ -257,7 +270,8 @@ def main(argv=None):
     try:
         with cphysics.collect_warnings() as warned:
             res = evaluate(a.policy, tuple(a.splits.split(",")), a.max_frames, pd_only=a.pd_only, physics=a.physics,
-                           ground_feet=a.ground_feet, cut_unsupported=a.cut_unsupported, speed=a.speed)  # fmt: skip
+                           ground_feet=a.ground_feet, cut_unsupported=a.cut_unsupported, speed=a.speed,
+                           env_set=tuple(a.set))  # fmt: skip
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

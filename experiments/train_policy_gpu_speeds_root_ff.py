@@ -1,0 +1,37 @@
+"""The root recipe (train_policy_gpu_speeds_root.py) with velocity feed-forward in the PD targets.
+
+A position servo damps towards standing still (torque kp (target - q) - kv
+qdot), so a joint moving at qdot_ref needs a target lead of (kv / kp)
+qdot_ref = 0.1 s x qdot_ref, and without feed-forward the policy's residual
+(at most action_scale = 0.5 rad) has to supply it. On 23.7 % of the
+training frames and 18.0 % of the held-out ones some hinge needs more lead
+than that (`python -m experiments.servo_lead`, `servo_lead.json`: 100 % of
+the runs, 92 % of the spin-kick); among the training clips the shipped
+policy loses that are 100 frames or longer, the more such frames a clip
+has, the sooner it is lost (Spearman -0.59 over 23 clips). With
+``env.velocity_feedforward = 1`` the target is q_ref + (kv / kp) qdot_ref
+and the residual is left for balance. PD servos alone gain nothing from it
+(24.1 -> 24.8 train frames held: they fall for want of balance, not of
+pace), and the shipped policy, which learnt its own lead, tracks worse with
+it until it retrains (held-out clean 55.6 -> 51.9 frames at 1, 56.8 at 0.5;
+`velocity_feedforward_cpu.json`), so this arm fine-tunes the training
+state into it:
+
+    RESUME_FROM=assets/policy/training_state.msgpack LIFT=0 JC=0 MEM_AB=0.42 \
+        CONFIG=experiments/train_policy_gpu_speeds_root_ff.py \
+        CONFIG_B=experiments/train_policy_gpu_speeds_root_wide.py bash experiments/gpu/train_round.sh 530
+
+The networks and observation are unchanged, so it resumes the state with its
+critic; the value net starts from returns of a policy that over-leads.
+"""
+
+import os
+
+from mjxmocap.config import load_config_file
+
+
+def get_config():
+    here = os.path.dirname(os.path.abspath(__file__))
+    c = load_config_file(os.path.join(here, "train_policy_gpu_speeds_root.py")).unlock()
+    c.env.velocity_feedforward = 1.0
+    return c.lock()
