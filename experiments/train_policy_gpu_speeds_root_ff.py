@@ -13,9 +13,12 @@ has, the sooner it is lost (Spearman -0.59 over 23 clips). With
 and the residual is left for balance. PD servos alone gain nothing from it
 (24.1 -> 24.8 train frames held: they fall for want of balance, not of
 pace), and the shipped policy, which learnt its own lead, tracks worse with
-it until it retrains (held-out clean 55.6 -> 51.9 frames at 1, 56.8 at 0.5;
+it until it retrains (held-out clean 55.6 -> 51.9 frames at 1, 57.0 at 0.5;
 `velocity_feedforward_cpu.json`), so this arm fine-tunes the training
-state into it:
+state into it. The lead differentiates the reference it follows, noise and
+all, so on the noisy references it also carries the noise (the shipped
+policy holds noisy held-out clips 50.6 -> 32.8 frames at 1): the judge's
+noisy splits say whether the trained policy learns to hold against it.
 
     RESUME_FROM=assets/policy/training_state.msgpack LIFT=0 JC=0 MEM_AB=0.42 \
         CONFIG=experiments/train_policy_gpu_speeds_root_ff.py \

@@ -406,9 +406,8 @@ def test_velocity_feedforward_lets_the_servos_keep_up_with_a_moving_reference():
         errs[ff] = float(np.sqrt(np.mean(np.square(e))))
         if ff:
             # the target of the last step (frame f): reference + kv/kp x central velocity, clipped to the ranges
-            qv = np.asarray(env.ref.qvel)[:, np.asarray(env._hinge_d)]
-            want = np.clip(ref_q[f, hinge] + np.asarray(env._lead) * 0.5 * (qv[f - 1] + qv[f]),
-                           np.asarray(env._lo), np.asarray(env._hi))  # fmt: skip
+            qdot = (ref_q[f + 1, hinge] - ref_q[f - 1, hinge]) * env.ref.fps / 2
+            want = np.clip(ref_q[f, hinge] + np.asarray(env._lead) * qdot, np.asarray(env._lo), np.asarray(env._hi))
             got = np.asarray(s.pipeline_state.ctrl)[np.asarray(env._act_of_hinge)]
             np.testing.assert_allclose(got, want, atol=1e-5)
     np.testing.assert_allclose(np.asarray(env._lead), 0.1, rtol=1e-6)  # kd / kp = 0.1 s on every joint

@@ -45,7 +45,7 @@ def default_config() -> ConfigDict:
     # about kv / kp (0.1 s, 3 frames, for every joint here). The target
     # q_ref + f (kv / kp) qdot_ref makes it kp (q_ref - q) + kv (f qdot_ref -
     # qdot): at f = 1 a PD on the reference's motion. qdot_ref is the
-    # reference's central difference at the target frame.
+    # central difference of the (noisy) reference at the target frame.
     c.velocity_feedforward = 0.0
     c.ref_lookahead = 2  # reference frames t+1 .. t+k in the observation
     c.termination_distance = 0.25  # m, any body (PHC training rule)
@@ -238,7 +238,11 @@ class TrackingEnv(brax_base.Env):
         action = jnp.clip(action, -1.0, 1.0)
         base = target_q[self._hinge_q]
         if self.cfg.velocity_feedforward:  # static: fixed when the env is built
-            qdot = 0.5 * (self.ref.qvel[f] + self.ref.qvel[f_next])[self._hinge_d]
+            # the velocity of the reference the servos follow, noise and all (in a capture that is the
+            # kinematic estimate's own): its central difference at f_next, one-sided at a clip's end
+            f_after = jnp.minimum(f_next + 1, end)
+            dq = self._noisy_qpos(info, f_after)[self._hinge_q] - self._noisy_qpos(info, f)[self._hinge_q]
+            qdot = dq * self.ref.fps / jnp.maximum(f_after - f, 1)
             base = base + self.cfg.velocity_feedforward * self._lead * qdot
         target = jnp.clip(base + self.cfg.action_scale * action, self._lo, self._hi)
         ctrl = jnp.zeros(self.spec.model.nu).at[self._act_of_hinge].set(target)
