@@ -74,8 +74,6 @@ def main(argv=None) -> int:
     from mjxmocap.body import humanoid as hu
     from mjxmocap.jsonio import dump_json
     from mjxmocap.physics import evaluate as ev
-    from mjxmocap.physics import reference as reflib
-    from mjxmocap.physics import train as trainlib
 
     try:
         cfg, *_ = ev.load_policy(args.policy)
@@ -85,9 +83,7 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     spec = hu.build(cfg.env.humanoid)
-    m = spec.model
-    act = np.asarray(spec.actuator_ids).reshape(-1)
-    lead_s = -m.actuator_biasprm[act, 2] / m.actuator_gainprm[act, 0]
+    lead_s = hu.servo_lead_s(spec)
     limit = float(cfg.env.action_scale)
     doc = {"what": __doc__.split("\n")[0], "policy": os.path.relpath(args.policy, REPO),
            "eval": os.path.relpath(args.eval, REPO), "residual_limit_rad": limit,
@@ -95,16 +91,13 @@ def main(argv=None) -> int:
            "command": " ".join(["python -m experiments.servo_lead", *(argv if argv is not None else sys.argv[1:])]),
            "machine": {"host": platform.node(), "cpus": os.cpu_count()}, "splits": {}}  # fmt: skip
     for split in ("train", "heldout"):
-        d = cfg.copy_and_resolve_references()
-        d.data.split, d.data.mirror, d.data.max_clips, d.data.speeds = split, False, 0, (1.0,)
-        clips, infos = trainlib.load_clips(d, spec)
-        ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz, ground_feet=d.data.ground_feet)
+        ref, names = ev.judged_reference(cfg, spec, split)
         qv = np.asarray(ref.qvel)[:, np.asarray(spec.hinge_dof_adr).reshape(-1)]
         rows = lead_by_clip(qv, lead_s, ref.clip_start, ref.clip_len, limit)
         by_name = {c["clip"]: c for c in held.get(f"{split}_clean", {}).get("clips", [])}
-        for info, r in zip(infos, rows, strict=True):
-            r["clip"] = info["name"]
-            e = by_name.get(info["name"])
+        for name, r in zip(names, rows, strict=True):
+            r["clip"] = name
+            e = by_name.get(name)
             if e:
                 r["held_share"] = e["frames_before_failure"] / max(e["frames"], 1)
                 r["failed_at_frame"] = None if e["success"] else int(e["frames_before_failure"])

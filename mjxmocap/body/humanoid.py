@@ -376,6 +376,16 @@ def build(config: ConfigDict | None = None, hulls: list | None = None) -> Humano
     )  # fmt: skip
 
 
+def servo_lead_s(spec: HumanoidSpec) -> np.ndarray:
+    """kv / kp (s) of each hinge's servo, hinges in ``actuator_ids`` order [69].
+
+    A position actuator's torque is kp (ctrl - q) - kv qdot (gainprm[0] = kp,
+    biasprm[2] = -kv): following a joint moving at qdot needs ctrl led by
+    about (kv / kp) qdot."""
+    m, act = spec.model, np.asarray(spec.actuator_ids).reshape(-1)
+    return -m.actuator_biasprm[act, 2] / m.actuator_gainprm[act, 0]
+
+
 def _orders():
     """Per non-root joint: its Euler order, and the axis slot of each angle."""
     orders = [EULER_ORDER[_left(n)] for n in sk.JOINT_NAMES[1:]]

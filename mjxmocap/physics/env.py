@@ -171,9 +171,7 @@ class TrackingEnv(brax_base.Env):
         self._act_of_hinge = act
         self._dof_of_act = np.zeros(s.model.nu, np.int32)
         self._dof_of_act[act] = self._hinge_d
-        # kv / kp of each hinge's servo (position actuator: gainprm[0] = kp, biasprm[2] = -kv)
-        m = s.model
-        self._lead = jnp.asarray(-m.actuator_biasprm[act, 2] / m.actuator_gainprm[act, 0], jnp.float32)
+        self._lead = jnp.asarray(hu.servo_lead_s(s), jnp.float32)  # kv / kp of each hinge's servo
         rng = np.asarray(s.hinge_range).reshape(-1, 2)
         self._lo, self._hi = jnp.asarray(rng[:, 0]), jnp.asarray(rng[:, 1])
         self._offsets = jnp.asarray(sk.scaled_offsets(s.shape), jnp.float32)

@@ -167,6 +167,21 @@ def _overall(rows):
     }
 
 
+def judged_reference(cfg, spec, split: str, speed: float = 1.0, max_frames: int = 0):
+    """(Reference, clip names) of a split as the evaluation judges it: every clip, no mirrors, one
+    speed, grounded and cut as the policy's config says, each clip capped at max_frames (0 = whole)."""
+    dcfg = cfg.copy_and_resolve_references()
+    dcfg.data.split = split
+    dcfg.data.mirror = False
+    dcfg.data.max_clips = 0
+    dcfg.data.speeds = (float(speed),)
+    clips, infos = trainlib.load_clips(dcfg, spec)
+    if max_frames:
+        clips = [(r[:max_frames], m[:max_frames]) for r, m in clips]
+    ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz, ground_feet=dcfg.data.ground_feet)
+    return ref, [i["name"] for i in infos]
+
+
 def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0, log=print,
              pd_only: bool = False, physics: str = "mjx", ground_feet: bool | None = None,
              cut_unsupported: bool | None = None, speed: float = 1.0, env_set: tuple = ()) -> dict:  # fmt: skip
@@ -211,16 +226,7 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
                "host": platform.node(), "success_rule": f"mean body distance <= {SUCCESS_DISTANCE} m on every frame",
                "env_overrides": list(env_set), "splits": {}}  # fmt: skip
     for split in splits:
-        dcfg = cfg.copy_and_resolve_references()
-        dcfg.data.split = split
-        dcfg.data.mirror = False
-        dcfg.data.max_clips = 0
-        dcfg.data.speeds = (float(speed),)
-        clips, infos = trainlib.load_clips(dcfg, spec)
-        if max_frames:
-            clips = [(r[:max_frames], m[:max_frames]) for r, m in clips]
-        ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz, ground_feet=dcfg.data.ground_feet)
-        names = [i["name"] for i in infos]
+        ref, names = judged_reference(cfg, spec, split, speed, max_frames)
         ecfg = cfg.env.copy_and_resolve_references()
         ecfg.noise.enabled = True  # switched per episode: noise_params[0] = 0 (clean) or 1
         ecfg.init_hinge_noise = 0.0
