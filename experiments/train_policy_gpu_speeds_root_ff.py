@@ -26,6 +26,14 @@ noisy splits say whether the trained policy learns to hold against it.
 
 The networks and observation are unchanged, so it resumes the state with its
 critic; the value net starts from returns of a policy that over-leads.
+
+Result (GPU round 14, 2026-12-23, 268.3 M -> 288.8 M on one H200; docs/MEASUREMENTS.md,
+"The feed-forward / wide-batch A/B"): it did not learn to hold against the noise.
+Noisy held-out clips were held 26.8 frames against 60.5 for the state it resumed,
+training episodes (which carry the noise model) stayed at 41-65 frames against ~97,
+clean held-out clips 56.8 frames at 135.5 mm against 57.5 at 122.9, and the capture
+was worse on every seed (MPJPE 1.046x). The arm is closed; the file stays so that
+the round can be rerun.
 """
 
 import os

@@ -19,9 +19,21 @@ envs; whether more than 4 k helps here is what the A/B is for:
         CONFIG_B=experiments/train_policy_gpu_speeds_root_wide.py bash experiments/gpu/train_round.sh 530
 
 The networks and observation are the recipe's, so it resumes the committed
-training state with its critic. Memory: 8,192 envs in 0.42 of an H100's
-memory is not yet checked on a GPU; if the B trainer fails to allocate,
-rerun it alone (no CONFIG_B, CONFIG= this file), which gives it 0.6.
+training state with its critic.
+
+Result (GPU round 14, 2026-12-23, 268.3 M -> 298.1 M on one H200 beside the
+feed-forward arm, 0.42 of its memory each; docs/MEASUREMENTS.md, "The feed-forward /
+wide-batch A/B"): 22.1-22.6 k env steps/s against 18.0-18.4 k for a 4,096-env arm
+beside it; training clips held 88.9 frames against 79.5 (MuJoCo C, 1x), held-out
+121.5 mm clean / 139.9 mm noisy against 122.9 / 142.4, success 1/8 and 2/8; make
+demo slides 1.42x the shipped policy's. Not shipped; its 298.1 M state is the
+training state. Next (alone, the whole GPU: train_round.sh gives one trainer with
+LIFT=0 0.9 of its memory):
+
+    RESUME_FROM=assets/policy/training_state.msgpack LIFT=0 JC=0 \
+        CONFIG=experiments/train_policy_gpu_speeds_root_wide.py bash experiments/gpu/train_round.sh 530
+
+Memory: 8,192 envs ran in 0.42 of an H200 (60 GB); on an H100 not yet tried.
 """
 
 import os

@@ -80,10 +80,14 @@ echo "resume: ${RES:-none}; compile cache: $(du -sh /tmp/jc 2>/dev/null | cut -f
 # the two share the GPU's memory and time, so each gets about half the steps.
 # Checked on the 2-core CPU with experiments/train_policy_cpu.py for both arms (the
 # pip line removed): both train, checkpoint, and resume from $KEEP on a second call.
+# One trainer: 0.6 of the GPU's memory beside the lifting trainers (LIFT=1), else
+# MEM_ONE (default 0.9: nothing else runs on the GPU). The wide arm's 8,192 envs ran
+# in 0.42 of an H200 (60 GB; round 14); an H100's 0.6 would be 47 GB.
 MEM=0.6
+[ "${LIFT:-1}" = 0 ] && MEM=${MEM_ONE:-0.9}
 B_PID=""
 if [ -n "${CONFIG_B:-}" ]; then
-  MEM=${MEM_AB:-0.3}  # of the GPU's memory, each; the one-trainer round runs in 0.6
+  MEM=${MEM_AB:-0.3}  # of the GPU's memory, each
   RES_B=$(resume_arg policy_b)
   echo "B: $CONFIG_B, resume: ${RES_B:-none}"
   mkdir -p $OUT/policy_b
