@@ -44,7 +44,6 @@ from mjxmocap.jsonio import dump_json  # noqa: E402
 from mjxmocap.physics import cphysics  # noqa: E402
 from mjxmocap.physics import env as envlib  # noqa: E402
 from mjxmocap.physics import evaluate as ev  # noqa: E402
-from mjxmocap.physics import reference as reflib  # noqa: E402
 from mjxmocap.physics import train as trainlib  # noqa: E402
 
 OUT = os.path.join(ev.REPO, "experiments", "results", "policy_failures.json")
@@ -106,13 +105,8 @@ def analyse(policy_path: str, splits=("train", "heldout"), max_frames: int = 300
            "physics": physics, "termination_distance_m": term, "success_distance_m": ev.SUCCESS_DISTANCE,
            "reference": "clean, grounded feet" if cfg.data.ground_feet else "clean", "splits": {}}  # fmt: skip
     for split in splits:
-        d = cfg.copy_and_resolve_references()
-        d.data.split, d.data.mirror, d.data.max_clips = split, False, 0
-        d.data.speeds = (1.0,)  # as recorded, whatever tempos the policy trained on (data.speeds)
-        clips, infos = trainlib.load_clips(d)
-        if max_frames:
-            clips = [(r[:max_frames], m[:max_frames]) for r, m in clips]
-        ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz, ground_feet=d.data.ground_feet)
+        # the clips as the evaluation judges them: as recorded (1x), whatever tempos the policy trained on
+        ref, names = ev.judged_reference(cfg, spec, split, 1.0, max_frames)
         e = cfg.env.copy_and_resolve_references()
         e.noise.enabled, e.init_hinge_noise, e.physics = True, 0.0, physics
         env = envlib.TrackingEnv(ref, e, spec)
@@ -124,12 +118,12 @@ def analyse(policy_path: str, splits=("train", "heldout"), max_frames: int = 300
             log(f"{split}: " + cphysics.warnings_line(warned))
         R, V = np.asarray(ref.body_pos), np.asarray(ref.body_vel)
         rows = []
-        for c, info in enumerate(infos):
+        for c, name in enumerate(names):
             n = int(ref.clip_len[c]) - 1
             p, fr = pos[c, :n], frame[c, :n]
             r, rv = R[fr], V[fr][:, 0]
             dist = np.linalg.norm(p - r, axis=-1)
-            row = {"clip": info["name"], "steps": n}
+            row = {"clip": name, "steps": n}
             for key, over in (("term", dist.max(-1) > term), ("fail", dist.mean(-1) > ev.SUCCESS_DISTANCE)):
                 idx = np.nonzero(over)[0]
                 row[key] = failure_state(p, r, rv, int(idx[0])) if len(idx) else None
