@@ -284,6 +284,37 @@ def test_noise_is_deterministic_and_scaled():
         noise_lib.corrupt_qpos(cfg, key, noise_lib.clean_params(), q, jnp.int32(4), adr, 30.0), q, atol=1e-7)
 
 
+def test_pose_drift_is_slow_bounded_and_off_by_default():
+    cfg = noise_lib.default_noise_config().copy_and_resolve_references()
+    assert cfg.pose_drift_rad == 0.0  # every shipped policy trained without it
+    cfg.clean_prob, cfg.outlier_prob, cfg.joint_sigma = 0.0, 0.0, 0.0
+    cfg.root_pos_sigma, cfg.root_rot_sigma, cfg.height_drift_m, cfg.slide_m = 0.0, 0.0, 0.0, 0.0
+    adr = np.arange(7, 76)
+    q = jnp.zeros(76).at[3].set(1.0)
+    key = jax.random.PRNGKey(5)
+    params = noise_lib.episode_params(cfg, key)
+    off = jax.jit(lambda fr: noise_lib.corrupt_qpos(cfg, key, params, q, fr, adr, 30.0))
+    np.testing.assert_allclose(off(jnp.int32(7)), q, atol=1e-7)  # off: nothing moves
+    cfg.pose_drift_rad = 0.2
+    on = jax.jit(lambda fr: noise_lib.corrupt_qpos(cfg, key, params, q, fr, adr, 30.0))
+    d = np.stack([np.asarray(on(jnp.int32(i)))[7:] for i in range(300)])  # 10 s, every hinge
+    assert np.abs(d).max() <= 0.2 + 1e-6 and np.abs(d).max() > 0.1
+    # slow: a frame moves a hinge by at most 2 pi f a / 30 (f <= 0.6 Hz), unlike the jitter
+    lo, hi = cfg.pose_drift_hz
+    assert np.abs(np.diff(d, axis=0)).max() <= 2 * np.pi * hi * 0.2 / 30 + 1e-6
+    c5 = (d[:-5] * d[5:]).sum() / np.sqrt((d[:-5] ** 2).sum() * (d[5:] ** 2).sum())
+    assert c5 > np.cos(2 * np.pi * hi * 5 / 30) - 0.05  # lasts: each hinge's cos(2 pi f 5 / 30) is above this
+    # each hinge its own curve, the same for the same episode key, another for another
+    assert np.corrcoef(d[:, 0], d[:, 1])[0, 1] < 0.95
+    np.testing.assert_array_equal(on(jnp.int32(11)), on(jnp.int32(11)))
+    p2 = noise_lib.episode_params(cfg, jax.random.PRNGKey(6))
+    other = noise_lib.corrupt_qpos(cfg, jax.random.PRNGKey(6), p2, q, jnp.int32(11), adr, 30.0)
+    assert not np.allclose(other, on(jnp.int32(11)))
+    # a clean episode stays clean
+    np.testing.assert_allclose(
+        noise_lib.corrupt_qpos(cfg, key, noise_lib.clean_params(), q, jnp.int32(4), adr, 30.0), q, atol=1e-7)
+
+
 @pytest.fixture(scope="module")
 def standing_env():
     cfg = envlib.default_config().copy_and_resolve_references()

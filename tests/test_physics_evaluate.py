@@ -82,6 +82,23 @@ def test_cli_runs_pd_baseline_on_heldout_and_rejects_a_missing_policy(tmp_path, 
         assert says in capsys.readouterr().err
     assert res["env_overrides"] == []  # the env as the policy trained, and the file says so
     assert res["speed"] == 1.0  # the default plays clips as recorded, and the file says so
+    # a policy trained on other noise (here pose drift) is judged on the documented noise all the same ...
+    import shutil
+
+    src = os.path.splitext(ev.DEFAULT_POLICY)[0]
+    shutil.copy(src + ".msgpack", tmp_path / "drift.msgpack")
+    meta = json.loads(open(src + ".json").read())
+    meta["config"]["env"]["noise"]["pose_drift_rad"] = 0.3
+    (tmp_path / "drift.json").write_text(json.dumps(meta))
+    assert ev.load_policy(str(tmp_path / "drift.msgpack"))[0].env.noise.pose_drift_rad == 0.3
+    base = ["--splits", "heldout", "--max-frames", "8", "--pd-only", "--policy", str(tmp_path / "drift.msgpack")]
+    assert ev.main([*base, "--out", str(out)]) == 0
+    same = json.loads(out.read_text())["splits"]["heldout_noisy"]["clips"]
+    assert [r["mean_body_error_mm"] for r in same] == noisy
+    # ... unless --set changes it, which must then show in the noisy rows
+    assert ev.main([*base, "--set", "noise.pose_drift_rad=0.3", "--out", str(out)]) == 0
+    other = json.loads(out.read_text())["splits"]["heldout_noisy"]["clips"]
+    assert not np.allclose([r["mean_body_error_mm"] for r in other], noisy, rtol=1e-3)
 
 
 def test_a_checkpoint_without_its_json_says_so(tmp_path):

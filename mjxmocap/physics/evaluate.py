@@ -38,6 +38,7 @@ from mjxmocap.eval import metrics as M
 from mjxmocap.jsonio import dump_json
 from mjxmocap.physics import cphysics
 from mjxmocap.physics import env as envlib
+from mjxmocap.physics import noise as noise_lib
 from mjxmocap.physics import reference as reflib
 from mjxmocap.physics import train as trainlib
 
@@ -201,6 +202,10 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
     if not speed > 0:
         raise ValueError(f"--speed must be > 0, got {speed}")
     cfg, params, obs_size, act_size, meta = load_policy(policy_path)
+    # the noisy splits use the documented noise (noise.default_noise_config), whatever noise the policy
+    # trained with (e.g. noise.pose_drift_rad), so that every policy is judged on the same references;
+    # --set noise.KEY=VALUE still changes it
+    cfg.env.noise = noise_lib.default_noise_config()
     if env_set:
         try:
             cfg.env = apply_overrides(cfg.env, list(env_set))
@@ -224,7 +229,10 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
                "cut_unsupported_s": float(cfg.data.max_unsupported_s), "speed": float(speed),
                "helper_forces": "none (the env has no residual root force)", "device": str(jax.devices()[0]),
                "host": platform.node(), "success_rule": f"mean body distance <= {SUCCESS_DISTANCE} m on every frame",
-               "env_overrides": list(env_set), "splits": {}}  # fmt: skip
+               "env_overrides": list(env_set),
+               "noisy_reference": "physics.noise.default_noise_config (the documented noise) with env_overrides, "
+                                  "every episode noisy",
+               "splits": {}}  # fmt: skip
     for split in splits:
         ref, names = judged_reference(cfg, spec, split, speed, max_frames)
         ecfg = cfg.env.copy_and_resolve_references()

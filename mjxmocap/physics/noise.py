@@ -15,7 +15,16 @@ Noise model (all magnitudes in the config, :func:`default_noise_config`):
 - foot sliding: a slow horizontal drift of the whole body, of the same
   sinusoidal form with amplitude up to ``slide_m``;
 - occasional large errors: with probability ``outlier_prob`` per frame the
-  frame's hinges get an extra ``outlier_sigma`` rad of noise.
+  frame's hinges get an extra ``outlier_sigma`` rad of noise;
+- pose drift (off by default, ``pose_drift_rad = 0``; every policy so far
+  trained without it): a slow offset on every hinge, ``a sin(2 pi f t + phi)``
+  with ``a ~ U(0, pose_drift_rad)``, ``f ~ U(pose_drift_hz)``, ``phi ~ U(0, 2 pi)``
+  drawn per hinge and episode. The capture's kinematic estimates are wrong
+  in this way: their pose error is twice the jitter's and lasts (its
+  correlation with itself 5 frames later 0.76-0.83, 15 frames 0.31-0.40;
+  the jitter's is 0), and their planted feet skate
+  (``python -m experiments.reference_error``, docs/MEASUREMENTS.md,
+  "What the policy follows in a capture").
 Noise is a pure function of (episode key, frame index): the same frame gives
 the same corruption whenever it is asked for, and it jits.
 """
@@ -43,7 +52,25 @@ def default_noise_config() -> ConfigDict:
     c.slide_m = 0.05  # horizontal drift amplitude
     c.outlier_prob = 0.02
     c.outlier_sigma = 0.25  # rad
+    c.pose_drift_rad = 0.0  # bound of each hinge's slow offset amplitude (0 = off)
+    # its frequency range: with the jitter, the pose error's correlation with itself 5 / 15 frames later is
+    # 0.62 / 0.23 at 0.2 rad, near the capture's estimates' 0.76-0.83 / 0.31-0.40 (experiments.reference_error)
+    c.pose_drift_hz = (0.1, 0.6)
     return c.lock()
+
+
+# the key stream of an episode's per-hinge drift draws (fold_in data no frame index reaches)
+_DRIFT_STREAM = 0x7FFFFFFF
+
+
+def pose_drift(cfg: ConfigDict, key: jax.Array, t: jax.Array, nh: int) -> jax.Array:
+    """Each hinge's slow offset [nh] (rad) at time ``t`` (s); the same episode ``key`` gives the same curves."""
+    ka, kf, kp = jax.random.split(jax.random.fold_in(key, _DRIFT_STREAM), 3)
+    amp = cfg.pose_drift_rad * jax.random.uniform(ka, (nh,))
+    lo, hi = cfg.pose_drift_hz
+    f = jax.random.uniform(kf, (nh,), minval=lo, maxval=hi)
+    phi = jax.random.uniform(kp, (nh,), maxval=2 * jnp.pi)
+    return amp * jnp.sin(2 * jnp.pi * f * t + phi)
 
 
 def episode_params(cfg: ConfigDict, key: jax.Array) -> jax.Array:
@@ -79,6 +106,8 @@ def corrupt_qpos(cfg: ConfigDict, key: jax.Array, params: jax.Array, qpos: jax.A
     jitter = cfg.joint_sigma * jax.random.normal(k1, (nh,))
     outlier = (jax.random.uniform(k2) < cfg.outlier_prob).astype(jnp.float32)
     jitter = jitter + outlier * cfg.outlier_sigma * jax.random.normal(k3, (nh,))
+    if cfg.pose_drift_rad:  # static (a Python float of the config): off adds nothing to the program
+        jitter = jitter + pose_drift(cfg, key, t, nh)
     q = qpos.at[hinge_adr].add(on * jitter)
     dz = params[1] + params[2] * jnp.sin(2 * jnp.pi * params[3] * t + params[4])
     ds = jnp.sin(2 * jnp.pi * params[7] * t + params[8])
