@@ -95,10 +95,12 @@ def test_cli_runs_pd_baseline_on_heldout_and_rejects_a_missing_policy(tmp_path, 
     assert ev.main([*base, "--out", str(out)]) == 0
     same = json.loads(out.read_text())["splits"]["heldout_noisy"]["clips"]
     assert [r["mean_body_error_mm"] for r in same] == noisy
-    # ... unless --set changes it, which must then show in the noisy rows
-    assert ev.main([*base, "--set", "noise.pose_drift_rad=0.3", "--out", str(out)]) == 0
-    other = json.loads(out.read_text())["splits"]["heldout_noisy"]["clips"]
-    assert not np.allclose([r["mean_body_error_mm"] for r in other], noisy, rtol=1e-3)
+    # ... unless --set changes it (the config the rollout is built from; the env test shows the drift moves it)
+    env = ev.load_policy(str(tmp_path / "drift.msgpack"))[0].env
+    assert ev.judged_env_config(env).noise.pose_drift_rad == 0.0
+    assert ev.judged_env_config(env, ("noise.pose_drift_rad=0.3",)).noise.pose_drift_rad == 0.3
+    assert ev.judged_env_config(env, ("velocity_feedforward=0.5",)).velocity_feedforward == 0.5
+    assert env.noise.pose_drift_rad == 0.3  # the policy's own config is left alone
 
 
 def test_a_checkpoint_without_its_json_says_so(tmp_path):

@@ -183,6 +183,23 @@ def judged_reference(cfg, spec, split: str, speed: float = 1.0, max_frames: int 
     return ref, [i["name"] for i in infos]
 
 
+def judged_env_config(env_cfg, env_set=()):
+    """The env config a policy is judged with: its own, with the documented noise
+    (noise.default_noise_config) whatever noise it trained with (e.g. noise.pose_drift_rad),
+    so that every policy's noisy splits follow the same references; then the ``key=value``
+    overrides (``--set``; noise.KEY=VALUE still changes the noise). ValueError for a bad one."""
+    env_cfg = env_cfg.copy_and_resolve_references()
+    env_cfg.noise = noise_lib.default_noise_config()
+    if not env_set:
+        return env_cfg
+    try:
+        return apply_overrides(env_cfg, list(env_set))
+    except (KeyError, AttributeError) as e:
+        raise ValueError(f"--set: the env config (physics.env.default_config) has no key {e.args[0]!s}") from None
+    except ValueError as e:
+        raise ValueError(f"--set: {e}") from None
+
+
 def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0, log=print,
              pd_only: bool = False, physics: str = "mjx", ground_feet: bool | None = None,
              cut_unsupported: bool | None = None, speed: float = 1.0, env_set: tuple = ()) -> dict:  # fmt: skip
@@ -202,17 +219,7 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
     if not speed > 0:
         raise ValueError(f"--speed must be > 0, got {speed}")
     cfg, params, obs_size, act_size, meta = load_policy(policy_path)
-    # the noisy splits use the documented noise (noise.default_noise_config), whatever noise the policy
-    # trained with (e.g. noise.pose_drift_rad), so that every policy is judged on the same references;
-    # --set noise.KEY=VALUE still changes it
-    cfg.env.noise = noise_lib.default_noise_config()
-    if env_set:
-        try:
-            cfg.env = apply_overrides(cfg.env, list(env_set))
-        except (KeyError, AttributeError) as e:
-            raise ValueError(f"--set: the env config (physics.env.default_config) has no key {e.args[0]!s}") from None
-        except ValueError as e:
-            raise ValueError(f"--set: {e}") from None
+    cfg.env = judged_env_config(cfg.env, env_set)
     policy = trainlib.make_policy_fn(cfg, params, obs_size, act_size, deterministic=True)
     if pd_only:
         policy = lambda obs, key: (jnp.zeros(obs.shape[:-1] + (act_size,)), {})  # noqa: E731
