@@ -12,7 +12,7 @@ pose that is wrong for half a second at a time.
 
 This arm adds the noise model's pose drift (`noise.pose_drift_rad = 0.2`:
 a slow offset on every hinge, amplitude up to 0.2 rad, 0.1-0.6 Hz), which
-brings the noisy references' pose error to the estimates' (78.6 mm at
+brings the noisy references' pose error to the estimates' (78.3 mm at
 0.2 rad in the same measurement), and keeps the rest of the noise as it
 was: the judge's noisy splits stay the documented noise (physics.evaluate
 judges every policy on `noise.default_noise_config`), so the figures
