@@ -1,7 +1,7 @@
 """How far is the reference the policy follows from the truth? The training noise model against the capture.
 
-    python -m experiments.reference_error [--seeds 0,1] [--draws 4] [--drift 0,0.1,0.2]
-        [--max-frames 300] [--out experiments/results/reference_error.json]
+    python -m experiments.reference_error [--seeds 0,1 | none] [--draws 4] [--drift 0,0.1,0.2]
+        [--set KEY=VALUE ...] [--max-frames 300] [--out experiments/results/reference_error.json]
 
 The tracking policy trains on references corrupted by ``physics.noise``
 (per-hinge jitter of 0.04 rad, slow root drift of a few cm, rare outlier
@@ -19,10 +19,13 @@ On the 8 held-out bank clips (300 frames):
   noisy training episode (the episode switch on), ``--draws`` episodes per
   clip, the 24 joints by the skeleton's FK, against the clean reference's;
   ``--drift`` also measures it with ``noise.pose_drift_rad`` at those values
-  (slow per-hinge offsets, off in every policy trained so far);
+  (slow per-hinge offsets, off in every policy trained so far), and ``--set``
+  changes other keys of the noise config for every value measured (e.g.
+  ``joint_sigma=0.02``, half the jitter);
 - **capture**: ``mjxmocap.evaluate``'s bank capture (full mode, the true
   camera, shipped weights, the CPU's default engine), its kinematic output
-  against the ground truth, one run per seed.
+  against the ground truth, one run per seed (``--seeds none``: the noise
+  model alone, in seconds).
 
 Figures, pooled over every clip's frames:
 
@@ -113,9 +116,11 @@ def summarise(errs: list[dict]) -> dict:
     return out
 
 
-def noise_model_errors(max_frames: int, draws: int, seed: int = 0, pose_drift_rad: float = 0.0):
+def noise_model_errors(max_frames: int, draws: int, seed: int = 0, pose_drift_rad: float = 0.0,
+                       noise_set=()):  # fmt: skip
     """(per-clip errors, clip names, noise config) of the training noise model on the held-out clips
-    (the shipped policy's config; ``pose_drift_rad`` sets ``noise.pose_drift_rad``)."""
+    (the shipped policy's config; ``pose_drift_rad`` sets ``noise.pose_drift_rad``, then ``noise_set``,
+    ``KEY=VALUE`` strings, the noise config's other keys; ValueError for a bad one)."""
     from mjxmocap.body import humanoid as hu
     from mjxmocap.body import kinematics as kin
     from mjxmocap.body import skeleton as sk
@@ -124,9 +129,10 @@ def noise_model_errors(max_frames: int, draws: int, seed: int = 0, pose_drift_ra
 
     cfg = ev.load_policy(ev.DEFAULT_POLICY)[0]
     spec = hu.build(cfg.env.humanoid)
+    # the documented noise, as judged, with the drift and the --set keys (env-level noise.KEY=VALUE)
+    env_set = (f"noise.pose_drift_rad={float(pose_drift_rad)}", *(f"noise.{kv}" for kv in noise_set))
+    ncfg = ev.judged_env_config(cfg.env, env_set).noise
     ref, names = ev.judged_reference(cfg, spec, "heldout", 1.0, max_frames)
-    ncfg = ev.judged_env_config(cfg.env).noise.copy_and_resolve_references()  # the documented noise, as judged
-    ncfg.pose_drift_rad = float(pose_drift_rad)
     hinge = np.asarray(spec.hinge_qpos_adr).reshape(-1)
     offsets = jnp.asarray(sk.scaled_offsets(spec.shape), jnp.float32)
 
@@ -173,7 +179,8 @@ def plot(res: dict, path: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = [(f"noise model, drift {d} rad" if float(d) else "noise model (trained on)", v)
+    noise_set = res.get("noise_set") or []
+    rows = [(f"noise model, drift {d} rad" if float(d) or noise_set else "noise model (trained on)", v)
             for d, v in res["noise_model"].items()]
     rows += [(f"capture, seed {s}", v) for s, v in res["capture"].items()]
     keys = [("mean_joint_distance_mm", "joint distance"), ("pose_error_mm", "pose (pelvis-aligned)"),
@@ -193,6 +200,8 @@ def plot(res: dict, path: str) -> None:
     ax[1].set_ylim(-0.1, 1.05)
     ax[1].set_title("how long an error lasts")
     ax[1].legend(fontsize=8)
+    if noise_set:
+        fig.suptitle("noise model with " + ", ".join(noise_set), fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -201,28 +210,41 @@ def plot(res: dict, path: str) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m experiments.reference_error", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)  # fmt: skip
-    ap.add_argument("--seeds", default="0,1", help="capture seeds (observations and the capture's key)")
+    ap.add_argument("--seeds", default="0,1", help="capture seeds (observations and the capture's key); "
+                    "'none': the noise model alone")
     ap.add_argument("--draws", type=int, default=4, help="noisy episodes per clip for the noise model")
     ap.add_argument("--drift", default="0", help="noise.pose_drift_rad values to measure the noise model at "
                     "(0 = the noise every policy so far trained with)")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="other noise config keys for every measured value, e.g. joint_sigma=0.02")
     ap.add_argument("--max-frames", type=int, default=300)
     ap.add_argument("--out", default=os.path.join("experiments", "results", "reference_error.json"))
     a = ap.parse_args(argv)
     try:
-        seeds, drifts = H.parse_list(a.seeds, int), H.parse_list(a.drift, float)
-        if not seeds or not drifts or min(drifts) < 0 or a.draws < 1 or a.max_frames < 2:
-            raise ValueError("need at least one seed and one --drift >= 0, --draws >= 1 and --max-frames >= 2")
+        seeds = [] if a.seeds.strip().lower() == "none" else H.parse_list(a.seeds, int)
+        drifts = H.parse_list(a.drift, float)
+        if (not seeds and a.seeds.strip().lower() != "none") or not drifts or min(drifts) < 0 or a.draws < 1 \
+                or a.max_frames < 2:  # fmt: skip
+            raise ValueError("need at least one seed (or 'none') and one --drift >= 0, --draws >= 1 "
+                             "and --max-frames >= 2")
+        for kv in a.set:
+            if "=" not in kv:
+                raise ValueError(f"--set {kv!r}: expected KEY=VALUE")
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     t0 = time.time()
-    res = {"max_frames": a.max_frames, "draws": a.draws, "noise_model": {}}
+    res = {"max_frames": a.max_frames, "draws": a.draws, "noise_set": list(a.set), "noise_model": {}}
     for d in drifts:
-        nerrs, names, ncfg = noise_model_errors(a.max_frames, a.draws, pose_drift_rad=d)
+        try:
+            nerrs, names, ncfg = noise_model_errors(a.max_frames, a.draws, pose_drift_rad=d, noise_set=a.set)
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
         res["noise_model"][str(d)] = {**summarise(nerrs), "noise_config": ncfg}
         print(f"noise model, pose drift {d} rad ({len(names)} clips x {a.draws} episodes):", res["noise_model"][str(d)])
     res["clips"] = names
-    by_seed, overall = capture_errors(seeds, a.max_frames)
+    by_seed, overall = capture_errors(seeds, a.max_frames) if seeds else ({}, {})
     res["capture"] = {s: summarise(e) for s, e in by_seed.items()}
     res["capture_overall"] = overall
     for s, v in res["capture"].items():

@@ -66,3 +66,21 @@ def test_foot_sliding_counts_the_followed_feet_where_the_true_ones_stand():
     np.testing.assert_allclose(re_.summarise([e])["foot_sliding_mm"], 20.0)
     np.testing.assert_allclose(float(M.foot_sliding(pred, gt)), 20.0, rtol=1e-5)  # the metric's own rule
     assert re_.clip_errors(gt, gt)["slide"].max() == 0.0
+
+
+def test_noise_set_reaches_the_noise_model_and_bad_input_is_refused(capsys):
+    # every term of the noise off: the noisy references are the clean ones
+    off = ["joint_sigma=0", "root_rot_sigma=0", "root_pos_sigma=0", "height_drift_m=0", "slide_m=0", "outlier_prob=0"]
+    errs, names, ncfg = re_.noise_model_errors(12, 1, noise_set=off)
+    assert len(names) == len(errs) == 8 and ncfg["joint_sigma"] == 0.0 and ncfg["pose_drift_rad"] == 0.0
+    s = re_.summarise(errs)
+    assert s["mean_joint_distance_mm"] < 1e-3 and s["speed_error_mm"] < 1e-3
+    # only the jitter on: its pose error scales with joint_sigma; the root stays put
+    half = re_.summarise(re_.noise_model_errors(12, 1, noise_set=off[1:] + ["joint_sigma=0.02"])[0])
+    full = re_.summarise(re_.noise_model_errors(12, 1, noise_set=off[1:] + ["joint_sigma=0.04"])[0])
+    assert half["root_xy_mm"] < 1e-3 and 1.6 < full["pose_error_mm"] / half["pose_error_mm"] < 2.4
+    assert re_.main(["--seeds", "none", "--set", "joint_sigma"]) == 2
+    assert re_.main(["--seeds", "none", "--set", "no_such_key=1", "--max-frames", "12"]) == 2
+    assert re_.main(["--seeds", "", "--drift", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "expected KEY=VALUE" in err and "no key" in err and "need at least one seed" in err
