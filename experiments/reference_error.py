@@ -130,7 +130,8 @@ def noise_model_errors(max_frames: int, draws: int, seed: int = 0, pose_drift_ra
     cfg = ev.load_policy(ev.DEFAULT_POLICY)[0]
     spec = hu.build(cfg.env.humanoid)
     # the documented noise, as judged, with the drift and the --set keys (env-level noise.KEY=VALUE)
-    env_set = (f"noise.pose_drift_rad={float(pose_drift_rad)}", *(f"noise.{kv}" for kv in noise_set))
+    keys = (kv.removeprefix("noise.") for kv in noise_set)  # joint_sigma=0.02 or noise.joint_sigma=0.02
+    env_set = (f"noise.pose_drift_rad={float(pose_drift_rad)}", *(f"noise.{kv}" for kv in keys))
     ncfg = ev.judged_env_config(cfg.env, env_set).noise
     ref, names = ev.judged_reference(cfg, spec, "heldout", 1.0, max_frames)
     hinge = np.asarray(spec.hinge_qpos_adr).reshape(-1)

@@ -76,7 +76,7 @@ def test_noise_set_reaches_the_noise_model_and_bad_input_is_refused(capsys):
     s = re_.summarise(errs)
     assert s["mean_joint_distance_mm"] < 1e-3 and s["speed_error_mm"] < 1e-3
     # only the jitter on: its pose error scales with joint_sigma; the root stays put
-    half = re_.summarise(re_.noise_model_errors(12, 1, noise_set=off[1:] + ["joint_sigma=0.02"])[0])
+    half = re_.summarise(re_.noise_model_errors(12, 1, noise_set=off[1:] + ["noise.joint_sigma=0.02"])[0])
     full = re_.summarise(re_.noise_model_errors(12, 1, noise_set=off[1:] + ["joint_sigma=0.04"])[0])
     assert half["root_xy_mm"] < 1e-3 and 1.6 < full["pose_error_mm"] / half["pose_error_mm"] < 2.4
     assert re_.main(["--seeds", "none", "--set", "joint_sigma"]) == 2
