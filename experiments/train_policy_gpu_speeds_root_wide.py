@@ -27,9 +27,10 @@ wide-batch A/B"): 22.1-22.6 k env steps/s against 18.0-18.4 k for a 4,096-env ar
 beside it; training clips held 88.9 frames against 79.5 (MuJoCo C, 1x), held-out
 121.5 mm clean / 139.9 mm noisy against 122.9 / 142.4, success 1/8 and 2/8; make
 demo slides 1.42x the shipped policy's. Not shipped; its 298.1 M state is the
-training state. Next: beside the same with pose drift in its noise
-(train_policy_gpu_speeds_root_wide_drift.py, whose docstring has the command), or
-alone with the whole GPU (train_round.sh gives one trainer with LIFT=0 0.9 of its memory):
+training state until GPU round 15, which ran it beside the same with pose drift in
+its noise (train_policy_gpu_speeds_root_wide_drift.py): 319.4 M, held-out 125.5 mm
+clean against the drift arm's 120.4, not shipped; the drift arm's state continues.
+Alone with the whole GPU (train_round.sh gives one trainer with LIFT=0 0.9 of its memory):
 
     RESUME_FROM=assets/policy/training_state.msgpack LIFT=0 JC=0 \
         CONFIG=experiments/train_policy_gpu_speeds_root_wide.py bash experiments/gpu/train_round.sh 530

@@ -25,6 +25,12 @@ whether it holds the estimates longer. 30 % of episodes stay clean.
 
 The networks and observation are unchanged, so it resumes the training
 state with its critic.
+
+GPU round 15 (2026-12-23, one H100, docs/MEASUREMENTS.md "The pose-drift A/B"):
+317.3 M env steps; held-out error 120.4 mm clean, 133.8 mm noisy at 1x (the recipe
+alone beside it: 125.5 / 143.2), capture MPJPE 0.991x the other arm's; make demo
+slides 1.25x the shipped policy's, so not shipped. Its state is the training state;
+next beside train_policy_gpu_speeds_root_wide_drift_calm.py (the jitter halved).
 """
 
 import os
