@@ -17,8 +17,9 @@ rests on:
 - the demo clip as ``make demo`` runs it (with ``--calib``): foot sliding,
   B / A over the seeds, and on how many seeds B is lower.
 A first row gives the baseline as the newest file judged it. Files whose
-baseline is not that one are reported and left out (their ratios are to
-another policy). Writes the rows as JSON too.
+baseline judged other figures (another policy, or the same on another
+machine where it did not reproduce) are reported and left out: their
+ratios are to other numbers. Writes the rows as JSON too.
 """
 
 from __future__ import annotations
@@ -73,6 +74,16 @@ def row(doc: dict, path: str) -> dict:
             "demo_calib_sliding": _seeded(c.get("calib", {}), "foot_sliding_mm")}  # fmt: skip
 
 
+def _signature(doc: dict) -> str:
+    """The baseline's figures the table reads, as text: two files whose baselines judged the same
+    (the same policy judged again in another folder reproduces to every digit) share one."""
+    a = doc.get("raw", {}).get("a", {})
+    sig = {"tracking": _side(doc, "a"),
+           "capture": {k: v.get("mpjpe_mm") for k, v in a.get("capture", {}).items()},
+           "calib": {k: v.get("foot_sliding_mm") for k, v in a.get("calib", {}).items()}}  # fmt: skip
+    return json.dumps(sig, sort_keys=True)
+
+
 def build(paths: list[str]) -> dict:
     """{"baseline": row-like figures of A, "rows": [...], "left_out": [...]} over the files given."""
     docs = []
@@ -85,13 +96,15 @@ def build(paths: list[str]) -> dict:
     if not docs:
         raise ValueError("no comparison files matched")
     docs.sort(key=lambda pd: (_steps(pd[0]) is None, _steps(pd[0]) or 0.0, pd[0]))
-    base_folder = docs[-1][1]["a"]["folder"]  # the newest file's baseline (most steps)
+    base = _signature(docs[-1][1])  # the newest file's baseline (most steps)
     rows, left_out = [], []
     for p, d in docs:
-        (rows if d["a"]["folder"] == base_folder else left_out).append(row(d, p) if d["a"]["folder"] == base_folder
-                                                                        else os.path.basename(p))  # fmt: skip
+        if _signature(d) == base:
+            rows.append(row(d, p))
+        else:
+            left_out.append(os.path.basename(p))
     newest = docs[-1][1]
-    base = {"name": newest["a"]["name"], "folder": base_folder,
+    base = {"name": newest["a"]["name"], "folder": newest["a"]["folder"],
             "heldout": _side(newest, "a"),
             "capture_mpjpe_mm": (_seeded(newest["comparison"].get("capture", {}), "mpjpe_mm") or {}).get("a_mean"),
             "demo_calib_sliding_mm": (_seeded(newest["comparison"].get("calib", {}), "foot_sliding_mm")

@@ -34,18 +34,21 @@ def test_rows_sorted_by_steps_with_the_baseline_and_ratios(tmp_path, capsys):
     c300 = _judge_folder(tmp_path, "c300", 120.0, 0.25, {0: 90.0, 1: 121.0}, {0: 22.0, 1: 33.0})
     c250 = _judge_folder(tmp_path, "c250", 125.0, 0.125, {0: 100.0, 1: 110.0}, {0: 18.0, 1: 30.0})
     other = _judge_folder(tmp_path, "other", 130.0, 0.0, {0: 100.0}, {0: 20.0})
+    again = _judge_folder(tmp_path, "shipped_again", 128.0, 0.125, {0: 100.0, 1: 110.0}, {0: 20.0, 1: 30.0})
     assert cj.main([shipped, c300, "--names", "shipped,c300", "--out", str(res / "policy_a_300.0M_judged.json")]) == 0
     assert cj.main([shipped, c250, "--names", "shipped,c250", "--out", str(res / "policy_b_250.0M_judged.json")]) == 0
     assert cj.main([other, c250, "--names", "other,c250", "--out", str(res / "policy_c_280.0M_judged.json")]) == 0
+    # the shipped policy judged again in another folder, with the same figures: its candidate belongs in the table
+    assert cj.main([again, c300, "--names", "shipped2,c200", "--out", str(res / "policy_d_200.0M_judged.json")]) == 0
     capsys.readouterr()
 
     table = jt.build(sorted(str(p) for p in res.glob("*_judged.json")))
-    assert [r["candidate"] for r in table["rows"]] == ["c250", "c300"]  # by env steps, not by file name
+    assert [r["candidate"] for r in table["rows"]] == ["c200", "c250", "c300"]  # by env steps, not by file name
     assert table["left_out"] == ["policy_c_280.0M_judged.json"]  # its ratios are to another policy
     b = table["baseline"]
     assert b["name"] == "shipped" and b["heldout"]["clean"]["body_error_mm"] == 128.0
     assert b["capture_mpjpe_mm"] == pytest.approx(105.0) and b["demo_calib_sliding_mm"] == pytest.approx(25.0)
-    r300 = table["rows"][1]
+    r300 = table["rows"][2]
     assert r300["env_steps_M"] == 300.0 and r300["heldout"]["noisy"]["success_rate"] == 0.25
     assert r300["capture_mpjpe"]["ratio_mean"] == pytest.approx((0.9 + 1.1) / 2)
     assert r300["capture_mpjpe"]["b_lower_on"] == 1
@@ -53,12 +56,12 @@ def test_rows_sorted_by_steps_with_the_baseline_and_ratios(tmp_path, capsys):
     assert r300["demo_calib_sliding"]["b_lower_on"] == 0
     md = jt.markdown(table).splitlines()
     assert md[2].startswith("| shipped (baseline) |") and "1/8, 62.8, 128.0" in md[2]
-    assert md[4] == "| c300 | 300.0 M | 2/8, 62.0, 120.0 | 2/8, 62.0, 120.0 | 62.0 | 1.000 (1/2) | 1.10 (0/2) |"
+    assert md[5] == "| c300 | 300.0 M | 2/8, 62.0, 120.0 | 2/8, 62.0, 120.0 | 62.0 | 1.000 (1/2) | 1.10 (0/2) |"
 
     out = tmp_path / "table.json"
     assert jt.main(["--glob", str(res / "*_judged.json"), "--out", str(out)]) == 0
     doc = json.loads(out.read_text())
-    assert [r["candidate"] for r in doc["rows"]] == ["c250", "c300"] and "left out" in capsys.readouterr().out
+    assert [r["candidate"] for r in doc["rows"]] == ["c200", "c250", "c300"] and "left out" in capsys.readouterr().out
 
 
 def test_clear_errors(tmp_path, capsys):
