@@ -95,6 +95,18 @@ def test_a_run_that_logs_no_row_still_counts_its_steps_on_resume(tmp_path):
     assert summary["total_env_steps"] == 2 * first["total_env_steps"]
     second = json.loads((tmp_path / "b" / "policy_latest.json").read_text())
     assert second["total_env_steps"] == 2 * first["total_env_steps"]
+    # a fresh run keeps the config's seed; a resumed one draws new random numbers, the same for every
+    # run that resumes the same checkpoint (both arms of an A/B)
+    assert first["seed"] == cfg.seed == 0 and second["seed"] != first["seed"]
+    assert second["seed"] == train.run_seed(0, first["total_env_steps"])
+
+
+def test_run_seed_differs_per_resume_point_and_is_deterministic():
+    seeds = [train.run_seed(0, n) for n in (0, 317_276_160, 321_536_000, 330_055_680)]
+    assert seeds[0] == 0 and len(set(seeds)) == 4
+    assert all(0 <= s < 2**31 for s in seeds)
+    assert train.run_seed(0, 321_536_000) == seeds[2] and train.run_seed(1, 321_536_000) != seeds[2]
+    assert train.run_seed(7, 0) == 7
 
 
 def test_adaptive_kl_moves_the_learning_rate_and_fixed_keeps_it(tmp_path):

@@ -191,7 +191,7 @@ def default_config() -> ConfigDict:
     # devices (0 = all of them) x every process of a jax.distributed launch;
     # envs and minibatches are split across them, gradients averaged.
     c.ppo.max_devices_per_host = 0
-    c.seed = 0
+    c.seed = 0  # a resumed run mixes in its prior env steps (run_seed)
     return c.lock()
 
 
@@ -394,6 +394,21 @@ def restore_params(cfg: ConfigDict, obs_size: int, action_size: int, resume: str
 LR_SCHEDULES = {"fixed": "NONE", "adaptive_kl": "ADAPTIVE_KL"}
 
 
+def run_seed(seed: int, prior_steps: int) -> int:
+    """PPO's seed for a run that resumes after ``prior_steps`` env steps: ``seed`` itself for a fresh run.
+
+    Brax PPO draws every random number of a run (the envs' first states and
+    their reset keys, the action noise, the minibatch shuffles) from its
+    seed. With one fixed seed, each resumed GPU call replayed the first
+    call's draws; mixing in the steps gives each call its own, while two
+    arms of an A/B that resume one checkpoint still share theirs (common
+    random numbers). A 31-bit value, deterministic.
+    """
+    if prior_steps <= 0:
+        return int(seed)
+    return int(np.random.SeedSequence([int(seed), int(prior_steps)]).generate_state(1)[0] >> 1)
+
+
 def lr_schedule(p: ConfigDict) -> str:
     """Brax's name for ``ppo.lr_schedule``, checked with the rate bounds; ValueError if bad."""
     if p.lr_schedule not in LR_SCHEDULES:
@@ -435,13 +450,14 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
             prior_steps = int(json.load(f).get("total_env_steps", 0))
         log(f"resuming from {resume} ({prior_steps} env steps so far)"
             + (f"; normaliser and value network from {value_from}" if value_from else ""))
-    log(f"obs {obs_size}, act {act_size}; {num_devices} x {jax.devices()[0].device_kind}")
+    seed = run_seed(int(cfg.seed), prior_steps)
+    log(f"obs {obs_size}, act {act_size}; {num_devices} x {jax.devices()[0].device_kind}; seed {seed}")
     t0 = time.time()
     history = []
     meta_base = {
         "config": cfg.to_dict(), "clips": [i.get("name", "") for i in infos], "device": str(jax.devices()[0]),
         "devices": num_devices, "processes": jax.process_count(), "host": platform.node(),
-        "obs_size": obs_size, "action_size": act_size,
+        "obs_size": obs_size, "action_size": act_size, "seed": seed,
     }  # fmt: skip
 
     def progress(step, metrics):
@@ -483,7 +499,7 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         entropy_cost=float(p.entropy_cost), discounting=float(p.discounting), gae_lambda=float(p.gae_lambda),
         clipping_epsilon=float(p.clipping_epsilon), reward_scaling=float(p.reward_scaling),
         max_grad_norm=float(p.max_grad_norm), normalize_observations=True, num_evals=int(p.num_evals),
-        num_eval_envs=int(p.num_eval_envs), network_factory=network_factory(cfg), seed=int(cfg.seed),
+        num_eval_envs=int(p.num_eval_envs), network_factory=network_factory(cfg), seed=seed,
         progress_fn=progress, policy_params_fn=on_params, restore_params=restore, run_evals=bool(p.run_evals),
         log_training_metrics=bool(p.log_training_metrics), training_metrics_steps=int(p.training_metrics_steps),
         max_devices_per_host=int(p.max_devices_per_host) or None, learning_rate_schedule=schedule,
