@@ -29,8 +29,13 @@ state with its critic.
 GPU round 15 (2026-12-23, one H100, docs/MEASUREMENTS.md "The pose-drift A/B"):
 317.3 M env steps; held-out error 120.4 mm clean, 133.8 mm noisy at 1x (the recipe
 alone beside it: 125.5 / 143.2), capture MPJPE 0.991x the other arm's; make demo
-slides 1.25x the shipped policy's, so not shipped. Its state is the training state;
-next beside train_policy_gpu_speeds_root_wide_drift_calm.py (the jitter halved).
+slides 1.25x the shipped policy's, so not shipped. Its state became the training state.
+
+GPU round 16 (2026-12-24, one H200, "The calm-jitter A/B"): 12.8 M more steps
+(330.1 M) beside the same with the jitter halved (..._calm.py): held-out error
+119.2 mm clean, 136.1 mm noisy; capture even with the 174.1 M policy (MPJPE 1.007x);
+make demo's sliding 0.996x. Shipped, and the training state. Next: continued beside
+the same with env.noise.pose_drift_rad = 0.25 (README, "Next GPU round").
 """
 
 import os

@@ -32,6 +32,12 @@ demo decide.
 
 The networks and observation are unchanged, so it resumes the training
 state with its critic.
+
+GPU round 16 (2026-12-24, one H200, docs/MEASUREMENTS.md "The calm-jitter A/B"):
+330.1 M env steps beside the drift arm. Held-out error 122.0 mm clean, 135.0 noisy
+(drift arm 119.2 / 136.1); capture 0.999x the drift arm's MPJPE, 1.008x PA-MPJPE;
+make demo slides 1.17x the 174.1 M policy's and 1.17x the drift arm's. Closed:
+references that match the estimates frame to frame did not help.
 """
 
 import os

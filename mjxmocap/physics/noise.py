@@ -16,8 +16,8 @@ Noise model (all magnitudes in the config, :func:`default_noise_config`):
   sinusoidal form with amplitude up to ``slide_m``;
 - occasional large errors: with probability ``outlier_prob`` per frame the
   frame's hinges get an extra ``outlier_sigma`` rad of noise;
-- pose drift (off by default, ``pose_drift_rad = 0``; the shipped policy
-  trained without it, the training state since GPU round 15 with 0.2 rad):
+- pose drift (off by default, ``pose_drift_rad = 0``; the shipped policy,
+  which is also the training state, trained with 0.2 rad in GPU rounds 15-16):
   a slow offset on every hinge, ``a sin(2 pi f t + phi)``
   with ``a ~ U(0, pose_drift_rad)``, ``f ~ U(pose_drift_hz)``, ``phi ~ U(0, 2 pi)``
   drawn per hinge and episode. The capture's kinematic estimates are wrong
