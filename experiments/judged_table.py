@@ -96,10 +96,10 @@ def build(paths: list[str]) -> dict:
     if not docs:
         raise ValueError("no comparison files matched")
     docs.sort(key=lambda pd: (_steps(pd[0]) is None, _steps(pd[0]) or 0.0, pd[0]))
-    base = _signature(docs[-1][1])  # the newest file's baseline (most steps)
+    base_sig = _signature(docs[-1][1])  # the newest file's baseline (most steps)
     rows, left_out = [], []
     for p, d in docs:
-        if _signature(d) == base:
+        if _signature(d) == base_sig:
             rows.append(row(d, p))
         else:
             left_out.append(os.path.basename(p))
