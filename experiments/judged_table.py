@@ -18,8 +18,9 @@ rests on:
   B / A over the seeds, and on how many seeds B is lower.
 A first row gives the baseline as the newest file judged it. Files whose
 baseline judged other figures (another policy, or the same on another
-machine where it did not reproduce) are reported and left out: their
-ratios are to other numbers. Writes the rows as JSON too.
+machine where it did not reproduce) are left out of that table, because
+their ratios are to other numbers: each such group gets a table of its
+own below it, newest first. Writes the tables as JSON too.
 """
 
 from __future__ import annotations
@@ -84,8 +85,21 @@ def _signature(doc: dict) -> str:
     return json.dumps(sig, sort_keys=True)
 
 
+def _baseline(newest: dict) -> dict:
+    """The baseline's own figures, as the newest file of its group judged them."""
+    return {"name": newest["a"]["name"], "folder": newest["a"]["folder"],
+            "heldout": _side(newest, "a"),
+            "capture_mpjpe_mm": (_seeded(newest["comparison"].get("capture", {}), "mpjpe_mm") or {}).get("a_mean"),
+            "demo_calib_sliding_mm": (_seeded(newest["comparison"].get("calib", {}), "foot_sliding_mm")
+                                      or {}).get("a_mean")}  # fmt: skip
+
+
 def build(paths: list[str]) -> dict:
-    """{"baseline": row-like figures of A, "rows": [...], "left_out": [...]} over the files given."""
+    """{"baseline": row-like figures of A, "rows": [...], "left_out": [...], "earlier": [...]} over
+    the files given. The files are grouped by their baseline's figures; "baseline" / "rows" are the
+    group of the newest file (most steps), "left_out" names the files of the other groups, and
+    "earlier" holds those groups as {"baseline", "rows"}, newest group first: their ratios are to
+    another policy (or machine), so they get a table of their own, never a row in this one."""
     docs = []
     for p in paths:
         with open(p) as f:
@@ -96,20 +110,14 @@ def build(paths: list[str]) -> dict:
     if not docs:
         raise ValueError("no comparison files matched")
     docs.sort(key=lambda pd: (_steps(pd[0]) is None, _steps(pd[0]) or 0.0, pd[0]))
-    base_sig = _signature(docs[-1][1])  # the newest file's baseline (most steps)
-    rows, left_out = [], []
-    for p, d in docs:
-        if _signature(d) == base_sig:
-            rows.append(row(d, p))
-        else:
-            left_out.append(os.path.basename(p))
-    newest = docs[-1][1]
-    base = {"name": newest["a"]["name"], "folder": newest["a"]["folder"],
-            "heldout": _side(newest, "a"),
-            "capture_mpjpe_mm": (_seeded(newest["comparison"].get("capture", {}), "mpjpe_mm") or {}).get("a_mean"),
-            "demo_calib_sliding_mm": (_seeded(newest["comparison"].get("calib", {}), "foot_sliding_mm")
-                                      or {}).get("a_mean")}  # fmt: skip
-    return {"baseline": base, "rows": rows, "left_out": left_out}
+    groups: dict[str, list] = {}  # signature -> [(position, path, doc)], each in step order
+    for i, (p, d) in enumerate(docs):
+        groups.setdefault(_signature(d), []).append((i, p, d))
+    # newest group first: the one holding the file with the most steps
+    order = [[(p, d) for _, p, d in g] for g in sorted(groups.values(), key=lambda g: g[-1][0], reverse=True)]
+    tables = [{"baseline": _baseline(g[-1][1]), "rows": [row(d, p) for p, d in g]} for g in order]
+    left_out = [os.path.basename(p) for g in order[1:] for p, _ in g]
+    return {**tables[0], "left_out": sorted(left_out), "earlier": tables[1:]}
 
 
 def _f(x, fmt="{:.1f}") -> str:
@@ -155,8 +163,9 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(markdown(table))
-    if table["left_out"]:
-        print(f"left out (another baseline): {', '.join(table['left_out'])}")
+    for t in table["earlier"]:
+        print(f"\nagainst another baseline ({t['baseline']['name']}, {t['baseline']['folder']}):")
+        print(markdown(t))
     if args.out:
         dump_json(args.out, {"what": "every judged candidate against the baseline, from the *_judged.json files",
                              "command": " ".join(["python -m experiments.judged_table", *given]), **table})  # fmt: skip

@@ -45,6 +45,10 @@ def test_rows_sorted_by_steps_with_the_baseline_and_ratios(tmp_path, capsys):
     table = jt.build(sorted(str(p) for p in res.glob("*_judged.json")))
     assert [r["candidate"] for r in table["rows"]] == ["c200", "c250", "c300"]  # by env steps, not by file name
     assert table["left_out"] == ["policy_c_280.0M_judged.json"]  # its ratios are to another policy
+    # ... so it gets a table of its own, against its own baseline
+    assert len(table["earlier"]) == 1 and table["earlier"][0]["baseline"]["name"] == "other"
+    assert [r["candidate"] for r in table["earlier"][0]["rows"]] == ["c250"]
+    assert table["earlier"][0]["baseline"]["heldout"]["clean"]["body_error_mm"] == 130.0
     b = table["baseline"]
     assert b["name"] == "shipped" and b["heldout"]["clean"]["body_error_mm"] == 128.0
     assert b["capture_mpjpe_mm"] == pytest.approx(105.0) and b["demo_calib_sliding_mm"] == pytest.approx(25.0)
@@ -61,7 +65,8 @@ def test_rows_sorted_by_steps_with_the_baseline_and_ratios(tmp_path, capsys):
     out = tmp_path / "table.json"
     assert jt.main(["--glob", str(res / "*_judged.json"), "--out", str(out)]) == 0
     doc = json.loads(out.read_text())
-    assert [r["candidate"] for r in doc["rows"]] == ["c200", "c250", "c300"] and "left out" in capsys.readouterr().out
+    assert [r["candidate"] for r in doc["rows"]] == ["c200", "c250", "c300"]
+    assert "against another baseline (other," in capsys.readouterr().out and len(doc["earlier"]) == 1
 
 
 def test_clear_errors(tmp_path, capsys):
