@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from brax.envs import base as brax_base
 
 from mjxmocap.body import humanoid as hu
 from mjxmocap.physics import env as envlib
@@ -443,3 +444,66 @@ def test_velocity_feedforward_lets_the_servos_keep_up_with_a_moving_reference():
             np.testing.assert_allclose(got, want, atol=1e-5)
     np.testing.assert_allclose(np.asarray(env._lead), 0.1, rtol=1e-6)  # kd / kp = 0.1 s on every joint
     assert errs[1.0] < 0.6 * errs[0.0], errs
+
+
+def test_push_kicks_are_random_bounded_deterministic_and_off_by_default():
+    from mjxmocap.physics import train as trainlib
+
+    push = trainlib.default_config().push.copy_and_resolve_references()
+    assert push.prob == 0.0  # every shipped policy trained without pushes
+    assert "push" not in envlib.default_config()  # the env (evaluation, capture) has none
+    key = jax.random.PRNGKey(3)
+    frames = jnp.arange(2000)
+
+    def kick(f):  # traced anew for each call: the config's values are static
+        return np.asarray(jax.jit(jax.vmap(lambda fr: trainlib.push_kick(push, key, fr)))(f))
+
+    np.testing.assert_array_equal(kick(frames), 0.0)  # prob 0: nothing
+    push.prob = 0.25
+    k = kick(frames)
+    speed = np.linalg.norm(k, axis=1)
+    hit = speed > 0
+    assert 0.2 < hit.mean() < 0.3
+    assert speed[hit].min() >= push.speed_min - 1e-6 and speed[hit].max() <= push.speed_max + 1e-6
+    assert abs(k[hit, 0].mean()) < 0.05 and abs(k[hit, 1].mean()) < 0.05  # no direction preferred
+    np.testing.assert_array_equal(k, kick(frames))  # a pure function of (key, frame)
+    other = np.asarray(jax.vmap(lambda f: trainlib.push_kick(push, jax.random.PRNGKey(4), f))(frames))
+    assert not np.array_equal(other > 0, k > 0)
+
+
+def test_push_wrapper_shoves_the_root_before_the_step(standing_env):
+    from mjxmocap.physics import train as trainlib
+
+    push = trainlib.default_config().push.copy_and_resolve_references()
+    push.prob, push.speed_min, push.speed_max = 1.0, 0.4, 0.4  # a 0.4 m/s shove every step
+
+    class Seen(brax_base.Env):  # records the state the wrapped env is stepped from
+        observation_size, action_size, backend = 1, 1, "none"
+
+        def reset(self, rng):
+            raise NotImplementedError
+
+        def step(self, state, action):
+            return state.replace(obs=state.pipeline_state.qvel)
+
+    qvel = jnp.arange(6.0)
+    key = jax.random.PRNGKey(2)
+    st = brax_base.State(standing_env.data_at(standing_env.ref.qpos[0], jnp.zeros(75)).replace(
+        qvel=jnp.zeros(75).at[:6].set(qvel)), jnp.zeros(1), 0.0, 0.0, {},
+        {"noise_key": key, "frame": jnp.int32(5)})  # fmt: skip
+    seen = trainlib.PushWrapper(Seen(), push).step(st, jnp.zeros(1)).obs
+    kick = trainlib.push_kick(push, key, jnp.int32(5))
+    np.testing.assert_allclose(seen[:2], qvel[:2] + kick, atol=1e-6)  # horizontal root velocity only
+    np.testing.assert_array_equal(seen[2:6], qvel[2:6])
+    assert abs(float(jnp.linalg.norm(kick)) - 0.4) < 1e-5
+
+    # in the tracking env: the standing body is shoved off its reference and the reward sees it
+    env = standing_env
+    s = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    s = s.replace(info={**s.info, "frame": jnp.int32(0)})
+    xy0 = np.asarray(s.pipeline_state.qpos[:2])
+    step = jax.jit(trainlib.PushWrapper(env, push).step)
+    for _ in range(10):
+        s = step(s, jnp.zeros(env.action_size))
+    assert np.linalg.norm(np.asarray(s.pipeline_state.qpos[:2]) - xy0) > 0.05  # PD alone holds it within mm
+    assert float(s.metrics["mean_err"]) > 0.03

@@ -108,6 +108,44 @@ class FullResetWrapper(brax_wrappers.Wrapper):
         )
 
 
+# the key stream of the pushes' draws (fold_in data the noise's frame indices never reach)
+_PUSH_STREAM = 0x7FFFFFFE
+
+
+def push_kick(push: ConfigDict, key: jax.Array, frame: jax.Array) -> jax.Array:
+    """The root's horizontal velocity change [2] (m/s) a push gives at ``frame`` of the episode whose
+    noise key is ``key``: with probability ``push.prob`` a speed U(speed_min, speed_max) in a uniform
+    direction, else 0. A pure function of (key, frame), like the reference noise."""
+    kh, kd, ks = jax.random.split(jax.random.fold_in(jax.random.fold_in(key, _PUSH_STREAM), frame), 3)
+    hit = (jax.random.uniform(kh) < push.prob).astype(jnp.float32)
+    ang = jax.random.uniform(kd, maxval=2 * jnp.pi)
+    speed = jax.random.uniform(ks, minval=push.speed_min, maxval=push.speed_max)
+    return hit * speed * jnp.stack([jnp.cos(ang), jnp.sin(ang)])
+
+
+class PushWrapper(brax_wrappers.Wrapper):
+    """Random shoves in training: before a control step, the root's horizontal velocity may change.
+
+    A disturbance of the simulated state, not a helper force and not part of the env: the
+    evaluation and the capture build ``TrackingEnv`` from ``cfg.env`` and never see it. Why: the
+    policy holds the training clips for 88 frames on average (18 of 55 to the end, 300 frames)
+    and loses unseen ones by drifting off the root (docs/MEASUREMENTS.md, "How it loses a clip"),
+    and it lost the training walks played 0.8x as fast: it plays what it learnt more than it
+    corrects the state it is in. A push puts the body off its reference at a time the policy
+    cannot foresee, so only feedback recovers it (legged-robot PPO recipes shove the same way).
+    Wraps one env (inside the vmap)."""
+
+    def __init__(self, env, push: ConfigDict):
+        super().__init__(env)
+        self.push = push
+
+    def step(self, state, action):
+        kick = push_kick(self.push, state.info["noise_key"], state.info["frame"])
+        d = state.pipeline_state
+        d = d.replace(qvel=d.qvel.at[0:2].add(kick.astype(d.qvel.dtype)))
+        return self.env.step(state.replace(pipeline_state=d), action)
+
+
 def wrap_for_training(env, episode_length=300, action_repeat=1, randomization_fn=None):
     env = brax_wrappers.VmapWrapper(env)
     env = brax_wrappers.EpisodeWrapper(env, episode_length, action_repeat)
@@ -191,6 +229,14 @@ def default_config() -> ConfigDict:
     # devices (0 = all of them) x every process of a jax.distributed launch;
     # envs and minibatches are split across them, gradients averaged.
     c.ppo.max_devices_per_host = 0
+    # Pushes in training (PushWrapper; off at prob 0, as every policy so far trained): per control
+    # step, the chance that the root's horizontal velocity changes by U(speed_min, speed_max) m/s in
+    # a random direction. 1/60 at 30 Hz is one push every 2 s on average (the policy holds training
+    # clips for 88 frames, ~3 s); 0.1-0.4 m/s is a shove a walker recovers from in a step or two.
+    c.push = ConfigDict()
+    c.push.prob = 0.0
+    c.push.speed_min = 0.1
+    c.push.speed_max = 0.4
     c.seed = 0  # a resumed run mixes in its prior env steps (run_seed)
     return c.lock()
 
@@ -440,6 +486,10 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz, ground_feet=cfg.data.ground_feet)
         env = envlib.TrackingEnv(ref, cfg.env, spec)
         log(f"{len(clips)} clips, {ref.num_frames} frames")
+        if float(cfg.push.prob) > 0:
+            env = PushWrapper(env, cfg.push)
+            log(f"pushes: p {float(cfg.push.prob):.4f} per control step, "
+                f"{float(cfg.push.speed_min)}-{float(cfg.push.speed_max)} m/s")
     else:
         infos = []
     obs_size, act_size = env.observation_size, env.action_size
