@@ -11,8 +11,13 @@ off, across the travel more than along it, when a body first passes 0.5 m;
 reference except the policy's own errors.
 
 This arm shoves the humanoid (physics.train.PushWrapper): before a control
-step, with probability 1/60 (one push every 2 s on average), the root's
-horizontal velocity changes by 0.1-0.4 m/s in a random direction. The body
+step, with probability 1/30 (one push every second on average), the root's
+horizontal velocity changes by 0.2-0.6 m/s in a random direction. How
+hard that is, measured on the 330.1 M policy (`python -m
+mjxmocap.physics.evaluate --push P --push-speed LO,HI --physics mujoco_c
+--max-frames 300`, 2-core CPU): the training clips, held 88.3 frames
+without pushes, are held 87.9 at 1/60 and 0.1-0.4 m/s (it shrugs them off,
+so they would teach little) and 49.7 at 1/30 and 0.3-0.8 m/s. The body
 is then off its reference at a moment the policy cannot foresee from the
 reference, so only feedback brings it back. The evaluation and the capture
 never push (the pushes are not in the env config), so the judge's figures
@@ -27,7 +32,7 @@ state with its critic.
 CPU check (2026-12-24, MuJoCo C, 16 envs, `--set env.physics=mujoco_c
 ppo.num_envs=16 ppo.batch_size=16 ppo.num_minibatches=4
 ppo.num_timesteps=20480 ppo.num_evals=2 ppo.training_metrics_steps=5000
-push.prob=0.0167` on the drift recipe): resumes the 330.1 M state and trains.
+push.prob=0.0167` on the drift recipe, 0.1-0.4 m/s): resumes the 330.1 M state and trains.
 """
 
 import os
@@ -38,7 +43,7 @@ from mjxmocap.config import load_config_file
 def get_config():
     here = os.path.dirname(os.path.abspath(__file__))
     c = load_config_file(os.path.join(here, "train_policy_gpu_speeds_root_wide_drift.py")).unlock()
-    c.push.prob = 1.0 / 60.0
-    c.push.speed_min = 0.1
-    c.push.speed_max = 0.4
+    c.push.prob = 1.0 / 30.0
+    c.push.speed_min = 0.2
+    c.push.speed_max = 0.6
     return c.lock()

@@ -82,6 +82,15 @@ def test_cli_runs_pd_baseline_on_heldout_and_rejects_a_missing_policy(tmp_path, 
         assert says in capsys.readouterr().err
     assert res["env_overrides"] == []  # the env as the policy trained, and the file says so
     assert res["speed"] == 1.0  # the default plays clips as recorded, and the file says so
+    assert res["pushes"] is None  # no shoves unless asked for, as the capture runs
+    assert ev.main(["--push", "1.5", "--out", str(out)]) == 2 and "--push is a probability" in capsys.readouterr().err
+    # shoved every step (MuJoCo C: the cheaper compile), the PD servos end up further from the reference
+    assert ev.main(["--splits", "heldout", "--max-frames", "8", "--pd-only", "--physics", "mujoco_c", "--push", "1",
+                    "--out", str(tmp_path / "push.json")]) == 0  # fmt: skip
+    pushed = json.loads((tmp_path / "push.json").read_text())
+    assert pushed["pushes"]["prob"] == 1.0
+    shoved = [r["mean_body_error_mm"] for r in pushed["splits"]["heldout_clean"]["clips"]]
+    assert np.mean(shoved) > np.mean(clean) + 10.0, (shoved, clean)
     # a policy trained on other noise (here pose drift) is judged on the documented noise all the same ...
     import shutil
 

@@ -2,7 +2,7 @@
 
     python -m mjxmocap.physics.evaluate [--policy assets/policy/tracking_policy.msgpack]
         [--splits train,heldout] [--max-frames 0] [--pd-only] [--physics mjx|mujoco_c]
-        [--speed 1.0] [--out experiments/results/policy_eval.json]
+        [--speed 1.0] [--push 0] [--out experiments/results/policy_eval.json]
 
 Each clip is tracked from its first frame to its last with the deterministic
 policy, once with the clean reference and once with the documented reference
@@ -86,16 +86,20 @@ def _merge(cfg, d):
             cfg[k] = tuple(v) if isinstance(cur, tuple) else type(cur)(v) if cur is not None else v
 
 
-def make_rollout(env: envlib.TrackingEnv, policy, num_steps: int):
+def make_rollout(env: envlib.TrackingEnv, policy, num_steps: int, push=None):
     """Jitted ``f(noisy, seed) -> (pos, sole, frame)``: every clip of env.ref
     tracked from its frame 0 for num_steps steps (vmapped over clips).
 
     ``noisy`` is traced (the episode's noise switch, ``noise_params[0]``; 0
     leaves the reference untouched), so the clean and the noisy evaluation
-    run one compiled program.
+    run one compiled program. ``push`` (a ``push`` config of physics.train,
+    or None): shove the humanoid as training does (train.PushWrapper); the
+    shoves are a function of (seed, clip, frame), so the clean and the noisy
+    run get the same ones.
     """
     ref = env.ref
     n = ref.num_clips
+    step = trainlib.PushWrapper(env, push).step if push is not None else env.step
 
     def start(c, key, noisy):
         s = env.reset(key)
@@ -110,7 +114,7 @@ def make_rollout(env: envlib.TrackingEnv, policy, num_steps: int):
 
         def body(s, k):
             a, _ = policy(s.obs, k)
-            s = env.step(s, a)
+            s = step(s, a)
             d = s.pipeline_state
             out = (d.xpos[env._body], envlib.sole_lowest(env.spec, d.xpos, d.xmat), s.info["frame"])
             return s, out
@@ -202,7 +206,8 @@ def judged_env_config(env_cfg, env_set=()):
 
 def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0, log=print,
              pd_only: bool = False, physics: str = "mjx", ground_feet: bool | None = None,
-             cut_unsupported: bool | None = None, speed: float = 1.0, env_set: tuple = ()) -> dict:  # fmt: skip
+             cut_unsupported: bool | None = None, speed: float = 1.0, env_set: tuple = (),
+             push: float = 0.0, push_speed: tuple = ()) -> dict:  # fmt: skip
     """pd_only: zero residual (PD servos on the reference alone, the policy's
     env config): the baseline that shows what the policy adds. physics: the
     engine the humanoid runs on, "mjx" (what the capture uses; the default
@@ -215,9 +220,24 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
     many times as fast (1 = as recorded, whatever the policy trained on).
     env_set: overrides ``key=value`` of the env config the policy trained
     with (e.g. ``velocity_feedforward=1`` with pd_only: what a servo change
-    does before any policy trains on it)."""
+    does before any policy trains on it). push: the chance per control step
+    of a shove of the root (physics.train.PushWrapper, the training default's
+    0.1-0.4 m/s): how a policy recovers from being knocked off its
+    reference; 0 (the default) = no shoves, as the capture runs. push_speed:
+    (lo, hi) m/s of the shoves instead of the training default."""
     if not speed > 0:
         raise ValueError(f"--speed must be > 0, got {speed}")
+    if not 0.0 <= push <= 1.0:
+        raise ValueError(f"--push is a probability per control step, in [0, 1]; got {push}")
+    push_cfg = None
+    if push > 0:
+        push_cfg = trainlib.default_config().push.copy_and_resolve_references()
+        push_cfg.prob = float(push)
+        if push_speed:
+            lo, hi = (float(v) for v in push_speed)
+            if not 0.0 <= lo <= hi:
+                raise ValueError(f"--push-speed needs 0 <= LO <= HI, got {lo},{hi}")
+            push_cfg.speed_min, push_cfg.speed_max = lo, hi
     cfg, params, obs_size, act_size, meta = load_policy(policy_path)
     cfg.env = judged_env_config(cfg.env, env_set)
     policy = trainlib.make_policy_fn(cfg, params, obs_size, act_size, deterministic=True)
@@ -237,6 +257,7 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
                "helper_forces": "none (the env has no residual root force)", "device": str(jax.devices()[0]),
                "host": platform.node(), "success_rule": f"mean body distance <= {SUCCESS_DISTANCE} m on every frame",
                "env_overrides": list(env_set),
+               "pushes": None if push_cfg is None else push_cfg.to_dict(),
                "noisy_reference": "physics.noise.default_noise_config (the documented noise) with env_overrides, "
                                   "every episode noisy",
                "splits": {}}  # fmt: skip
@@ -247,7 +268,7 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
         ecfg.init_hinge_noise = 0.0
         ecfg.physics = physics
         env = envlib.TrackingEnv(ref, ecfg, spec)
-        run = make_rollout(env, policy, int(np.max(np.asarray(ref.clip_len))) - 1)
+        run = make_rollout(env, policy, int(np.max(np.asarray(ref.clip_len))) - 1, push_cfg)
         for noisy in (False, True):
             t = time.time()
             out = run(float(noisy), 0)
@@ -284,15 +305,26 @@ def main(argv=None):
                     help="play every clip this many times as fast (e.g. 1.25; default 1: as recorded)")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                     help="override the policy's env config, e.g. velocity_feedforward=1 (env.default_config)")
+    ap.add_argument("--push", type=float, default=0.0, metavar="P",
+                    help="shove the humanoid with chance P per control step, 0.1-0.4 m/s as in training "
+                         "(physics.train.PushWrapper; default 0: none, as the capture runs)")  # fmt: skip
+    ap.add_argument("--push-speed", default="", metavar="LO,HI",
+                    help="the shoves' speed range in m/s (default: training's, physics.train push.speed_min/max)")
     ap.add_argument("--out", default=None, help="default experiments/results/policy_eval[_pd_only].json")
     a = ap.parse_args(argv)
     if a.out is None:
         a.out = os.path.join(REPO, "experiments", "results", f"policy_eval{'_pd_only' if a.pd_only else ''}.json")
     try:
+        try:
+            push_speed = tuple(float(v) for v in a.push_speed.split(",")) if a.push_speed else ()
+        except ValueError:
+            raise ValueError(f"--push-speed takes LO,HI in m/s, got {a.push_speed!r}") from None
+        if len(push_speed) not in (0, 2):
+            raise ValueError(f"--push-speed takes LO,HI in m/s, got {a.push_speed!r}")
         with cphysics.collect_warnings() as warned:
             res = evaluate(a.policy, tuple(a.splits.split(",")), a.max_frames, pd_only=a.pd_only, physics=a.physics,
                            ground_feet=a.ground_feet, cut_unsupported=a.cut_unsupported, speed=a.speed,
-                           env_set=tuple(a.set))  # fmt: skip
+                           env_set=tuple(a.set), push=a.push, push_speed=push_speed)  # fmt: skip
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -231,12 +231,13 @@ def default_config() -> ConfigDict:
     c.ppo.max_devices_per_host = 0
     # Pushes in training (PushWrapper; off at prob 0, as every policy so far trained): per control
     # step, the chance that the root's horizontal velocity changes by U(speed_min, speed_max) m/s in
-    # a random direction. 1/60 at 30 Hz is one push every 2 s on average (the policy holds training
-    # clips for 88 frames, ~3 s); 0.1-0.4 m/s is a shove a walker recovers from in a step or two.
+    # a random direction. What they do to the 330.1 M policy (physics.evaluate --push, MuJoCo C,
+    # 300 frames; training clips held 88.3 frames without): 1/60 at 0.1-0.4 m/s 87.9 (it shrugs
+    # them off), 1/30 at 0.3-0.8 m/s 49.7 (knocks it over); the push recipe sits between.
     c.push = ConfigDict()
     c.push.prob = 0.0
-    c.push.speed_min = 0.1
-    c.push.speed_max = 0.4
+    c.push.speed_min = 0.2
+    c.push.speed_max = 0.6
     c.seed = 0  # a resumed run mixes in its prior env steps (run_seed)
     return c.lock()
 
