@@ -24,7 +24,7 @@ install: $(STAMP)
 # persistent compile cache (tests/conftest.py). TEST_WORKERS=0: one process.
 TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(PY) -m pytest tests -n $(TEST_WORKERS) --dist loadfile -m "not expensive"
+	$(PY) -m pytest tests -n $(TEST_WORKERS) --dist loadfile -m "not expensive" --durations=15
 
 # everything, also the tests marked expensive (extra capture compiles: ~15 min more on 2 cores)
 test-all: $(STAMP)

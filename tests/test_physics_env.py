@@ -497,8 +497,10 @@ def test_push_wrapper_shoves_the_root_before_the_step(standing_env):
     np.testing.assert_array_equal(seen[2:6], qvel[2:6])
     assert abs(float(jnp.linalg.norm(kick)) - 0.4) < 1e-5
 
-    # in the tracking env: the standing body is shoved off its reference and the reward sees it
-    env = standing_env
+    # in the tracking env (MuJoCo C: the cheaper compile), the standing body is shoved off its reference
+    cfg = standing_env.cfg.copy_and_resolve_references()
+    cfg.physics = "mujoco_c"
+    env = envlib.TrackingEnv(standing_env.ref, cfg, standing_env.spec)
     s = jax.jit(env.reset)(jax.random.PRNGKey(0))
     s = s.replace(info={**s.info, "frame": jnp.int32(0)})
     xy0 = np.asarray(s.pipeline_state.qpos[:2])

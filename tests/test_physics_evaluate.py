@@ -84,13 +84,25 @@ def test_cli_runs_pd_baseline_on_heldout_and_rejects_a_missing_policy(tmp_path, 
     assert res["speed"] == 1.0  # the default plays clips as recorded, and the file says so
     assert res["pushes"] is None  # no shoves unless asked for, as the capture runs
     assert ev.main(["--push", "1.5", "--out", str(out)]) == 2 and "--push is a probability" in capsys.readouterr().err
-    # shoved every step (MuJoCo C: the cheaper compile), the PD servos end up further from the reference
-    assert ev.main(["--splits", "heldout", "--max-frames", "8", "--pd-only", "--physics", "mujoco_c", "--push", "1",
-                    "--out", str(tmp_path / "push.json")]) == 0  # fmt: skip
-    pushed = json.loads((tmp_path / "push.json").read_text())
-    assert pushed["pushes"]["prob"] == 1.0
-    shoved = [r["mean_body_error_mm"] for r in pushed["splits"]["heldout_clean"]["clips"]]
-    assert np.mean(shoved) > np.mean(clean) + 10.0, (shoved, clean)
+    # --push reaches the rollout as the training's shove (PushWrapper's own behaviour: test_physics_env)
+    class Built(Exception):
+        pass
+
+    def wrapper(env, push):
+        raise Built(push.to_dict())
+
+    import mjxmocap.physics.train as trainlib
+
+    orig, trainlib.PushWrapper = trainlib.PushWrapper, wrapper
+    try:
+        with pytest.raises(Built) as e:
+            ev.main(["--splits", "heldout", "--max-frames", "8", "--pd-only", "--push", "0.5",
+                     "--push-speed", "0.1,0.3", "--out", str(tmp_path / "push.json")])  # fmt: skip
+    finally:
+        trainlib.PushWrapper = orig
+    assert e.value.args[0] == {"prob": 0.5, "speed_min": 0.1, "speed_max": 0.3}
+    assert ev.main(["--push", "0.1", "--push-speed", "0.5", "--out", str(out)]) == 2
+    assert "--push-speed takes LO,HI" in capsys.readouterr().err
     # a policy trained on other noise (here pose drift) is judged on the documented noise all the same ...
     import shutil
 
