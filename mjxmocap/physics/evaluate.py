@@ -221,8 +221,8 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
     env_set: overrides ``key=value`` of the env config the policy trained
     with (e.g. ``velocity_feedforward=1`` with pd_only: what a servo change
     does before any policy trains on it). push: the chance per control step
-    of a shove of the root (physics.train.PushWrapper, the training default's
-    0.1-0.4 m/s): how a policy recovers from being knocked off its
+    of a shove of the root (physics.train.PushWrapper, at the training
+    config's push.speed_min-speed_max, 0.2-0.6 m/s): how a policy recovers from being knocked off its
     reference; 0 (the default) = no shoves, as the capture runs. push_speed:
     (lo, hi) m/s of the shoves instead of the training default."""
     if not speed > 0:
@@ -306,7 +306,7 @@ def main(argv=None):
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                     help="override the policy's env config, e.g. velocity_feedforward=1 (env.default_config)")
     ap.add_argument("--push", type=float, default=0.0, metavar="P",
-                    help="shove the humanoid with chance P per control step, 0.1-0.4 m/s as in training "
+                    help="shove the humanoid with chance P per control step, 0.2-0.6 m/s as in training "
                          "(physics.train.PushWrapper; default 0: none, as the capture runs)")  # fmt: skip
     ap.add_argument("--push-speed", default="", metavar="LO,HI",
                     help="the shoves' speed range in m/s (default: training's, physics.train push.speed_min/max)")
