@@ -8,7 +8,10 @@
 # 3. the capture on the 8 held-out bank clips, full mode, MuJoCo C, one run per
 #    seed (default 0 1 2 3), which evaluate's JSONs compare seed by seed;
 # 4. the demo clip, with and without make demo's --calib, one run per seed,
-#    from the detections in demo_out/detections.npz (make demo writes them).
+#    from the detections in demo_out/detections.npz (make demo writes them);
+# 5. the tracking of 1. with the push recipe's shoves (physics.evaluate --push 0.0333,
+#    0.2-0.6 m/s): whether a policy recovers from being knocked off its reference
+#    (the 330.1 M policy: training clips 88.3 -> 58.4 frames; docs/MEASUREMENTS.md, "Pushes").
 # Each step writes its JSON into OUTDIR. Run the shipped policy through the
 # same script on the same machine for the other side of the A/B (results move
 # across CPUs: docs/MEASUREMENTS.md, "make demo on another CPU"), then
@@ -48,4 +51,7 @@ if [ -f demo_out/detections.npz ]; then
 else
   echo "(no demo_out/detections.npz: run make demo once for the demo-clip rows)"
 fi
+echo "== tracking with shoves, MuJoCo C ($(date -u +%H:%M:%S))"
+$PY -m mjxmocap.physics.evaluate --policy "$P" --splits train,heldout --max-frames 300 --physics mujoco_c \
+  --push 0.0333 --push-speed 0.2,0.6 --out "$OUT/policy_eval_mujoco_c_push.json" | tail -4
 echo "done ($(date -u +%H:%M:%S))"
