@@ -471,6 +471,22 @@ def test_push_kicks_are_random_bounded_deterministic_and_off_by_default():
     assert not np.array_equal(other > 0, k > 0)
 
 
+@pytest.mark.parametrize("prob,lo,hi", [(1.5, 0.2, 0.6), (-0.1, 0.2, 0.6), (0.1, 0.6, 0.2), (0.1, -0.2, 0.6)])
+def test_push_config_out_of_range_is_refused(prob, lo, hi):
+    from mjxmocap.physics import train as trainlib
+
+    cfg = trainlib.default_config()
+    cfg.push.prob, cfg.push.speed_min, cfg.push.speed_max = prob, lo, hi
+    with pytest.raises(ValueError, match="push"):
+        trainlib.check_push(cfg.push)
+    with pytest.raises(ValueError, match="push"):  # before any clip is loaded or env built
+        trainlib.train(cfg, "/nonexistent/never-written")
+    with pytest.raises(ValueError, match="push"):
+        trainlib.PushWrapper(None, cfg.push)
+    cfg.push.prob, cfg.push.speed_min, cfg.push.speed_max = 0.1, 0.3, 0.3  # a fixed speed is fine
+    trainlib.check_push(cfg.push)
+
+
 def test_push_wrapper_shoves_the_root_before_the_step(standing_env):
     from mjxmocap.physics import train as trainlib
 

@@ -112,6 +112,16 @@ class FullResetWrapper(brax_wrappers.Wrapper):
 _PUSH_STREAM = 0x7FFFFFFE
 
 
+def check_push(push: ConfigDict) -> None:
+    """Refuse a ``push`` config the shoves cannot mean: prob outside [0, 1], a negative or
+    inverted speed range (jax.random.uniform would silently draw from a reversed one)."""
+    prob, lo, hi = float(push.prob), float(push.speed_min), float(push.speed_max)
+    if not 0.0 <= prob <= 1.0:
+        raise ValueError(f"push.prob is a probability per control step, in [0, 1]; got {prob}")
+    if not 0.0 <= lo <= hi:
+        raise ValueError(f"push needs 0 <= speed_min <= speed_max (m/s), got {lo}, {hi}")
+
+
 def push_kick(push: ConfigDict, key: jax.Array, frame: jax.Array) -> jax.Array:
     """The root's horizontal velocity change [2] (m/s) a push gives at ``frame`` of the episode whose
     noise key is ``key``: with probability ``push.prob`` a speed U(speed_min, speed_max) in a uniform
@@ -137,6 +147,7 @@ class PushWrapper(brax_wrappers.Wrapper):
 
     def __init__(self, env, push: ConfigDict):
         super().__init__(env)
+        check_push(push)
         self.push = push
 
     def step(self, state, action):
@@ -478,6 +489,7 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
     """
     _ensure_device_put_replicated()
     num_devices = check_devices(cfg)
+    check_push(cfg.push)
     if env is None:
         spec = hu.build(cfg.env.humanoid)
         if clips is None:
