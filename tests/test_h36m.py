@@ -11,7 +11,7 @@ import pytest
 from mjxmocap.body import skeleton as sk
 from mjxmocap.camera import camera_center, look_at, project
 from mjxmocap.datasets import h36m
-from mjxmocap.datasets.safe_pickle import UnsafePickleError, load_npz, restricted_loads
+from mjxmocap.safe_pickle import UnsafePickleError, load_npz, restricted_loads
 
 SUBJECT_ACTIONS = {"S9": ("Walking", "Walking 1"), "S11": ("Directions", "Eating")}
 CAM_IDS = ("54138969", "55011271", "58860488", "60457274")

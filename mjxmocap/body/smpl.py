@@ -31,11 +31,7 @@ import numpy as np
 import scipy.sparse
 
 from mjxmocap.body import skeleton as sk
-
-try:  # numpy >= 2
-    from numpy._core.multiarray import _reconstruct, scalar
-except ImportError:  # pragma: no cover - numpy 1.x
-    from numpy.core.multiarray import _reconstruct, scalar
+from mjxmocap.safe_pickle import NUMPY_GLOBALS
 
 
 class SMPLModel(NamedTuple):
@@ -103,12 +99,7 @@ def _safe_codecs_encode(obj, encoding="utf-8", errors="strict"):
 _SPARSE = {"csc_matrix": _CscStandIn, "csc_array": _CscStandIn, "csr_matrix": _CsrStandIn, "csr_array": _CsrStandIn}
 _SPARSE_MODULES = ("scipy.sparse", "scipy.sparse.csc", "scipy.sparse._csc", "scipy.sparse.csr", "scipy.sparse._csr")
 _WHITELIST = {
-    ("numpy.core.multiarray", "_reconstruct"): _reconstruct,
-    ("numpy._core.multiarray", "_reconstruct"): _reconstruct,
-    ("numpy.core.multiarray", "scalar"): scalar,
-    ("numpy._core.multiarray", "scalar"): scalar,
-    ("numpy", "ndarray"): np.ndarray,
-    ("numpy", "dtype"): np.dtype,
+    **NUMPY_GLOBALS,  # the same numpy entries as the npz reader's (mjxmocap.safe_pickle)
     ("chumpy.ch", "Ch"): _ChumpyStandIn,
     ("copy_reg", "_reconstructor"): _safe_reconstructor,
     ("copyreg", "_reconstructor"): _safe_reconstructor,

@@ -10,7 +10,7 @@ File layouts
 ------------
 **Preprocessed (VideoPose3D-style) npz.** Each file holds pickled python
 objects as 0-d object arrays; they are read with the allow-list unpickler of
-:mod:`mjxmocap.datasets.safe_pickle`, never with ``np.load(allow_pickle=True)``.
+:mod:`mjxmocap.safe_pickle`, never with ``np.load(allow_pickle=True)``.
 
 - 3D, e.g. ``data_3d_h36m.npz``: ``positions_3d`` = dict subject ("S9") ->
   action ("Walking", "Walking 1", ...) -> float array ``[T, 32, 3]``: the 32
@@ -115,7 +115,7 @@ import numpy as np
 
 from mjxmocap.body import skeleton as sk
 from mjxmocap.camera import Camera, make_camera
-from mjxmocap.datasets.safe_pickle import load_npz, npz_keys
+from mjxmocap.safe_pickle import load_npz, npz_keys
 
 FPS = 50.0
 MM = 1000.0

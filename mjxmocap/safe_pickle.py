@@ -56,13 +56,18 @@ import numpy as np
 _RECONSTRUCT = np.zeros(1).__reduce__()[0]
 _SCALAR = np.float64(0.0).__reduce__()[0]
 
-_ALLOWED: dict[tuple[str, str], Any] = {
+# numpy's array, dtype and scalar reconstruction: the allow-list every restricted unpickler of the
+# package starts from (body.smpl adds its inert stand-ins for a SMPL model file's objects).
+NUMPY_GLOBALS: dict[tuple[str, str], Any] = {
     ("numpy.core.multiarray", "_reconstruct"): _RECONSTRUCT,
     ("numpy._core.multiarray", "_reconstruct"): _RECONSTRUCT,
     ("numpy.core.multiarray", "scalar"): _SCALAR,
     ("numpy._core.multiarray", "scalar"): _SCALAR,
     ("numpy", "ndarray"): np.ndarray,
     ("numpy", "dtype"): np.dtype,
+}
+_ALLOWED: dict[tuple[str, str], Any] = {
+    **NUMPY_GLOBALS,
     ("collections", "OrderedDict"): collections.OrderedDict,
 }
 ALLOWED_GLOBALS: tuple[str, ...] = tuple(sorted(f"{m}.{n}" for m, n in _ALLOWED))
