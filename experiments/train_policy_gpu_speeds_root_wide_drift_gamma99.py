@@ -14,8 +14,8 @@ the start to the first body past 0.25 m, then 10-20 frames more to the
 step that began the drift is discounted by 0.97^40 = 0.30. At 0.99 the
 horizon is 100 steps (3.3 s) and the same step keeps 0.99^40 = 0.67 of its
 weight, so staying balanced is worth three times more against tracking the
-next frame exactly (PHC and ProtoMotions train their trackers at 0.99;
-DeepMimic at 0.95). Everything else is the drift recipe; the networks and
+next frame exactly (0.99 is PPO's usual default; 0.97 was this project's
+choice from the first run, never compared). Everything else is the drift recipe; the networks and
 observation are unchanged, so it resumes the training state and its critic
 (whose values then re-scale to the longer sum; PPO's advantages are
 normalised per batch).
