@@ -51,6 +51,15 @@ def _load(path: str) -> dict:
     return state
 
 
+def _meta(path: str) -> dict:
+    """The JSON the trainer writes beside a checkpoint ({} if there is none)."""
+    src = os.path.splitext(path)[0] + ".json"
+    if not os.path.isfile(src):
+        return {}
+    with open(src) as f:
+        return json.load(f)
+
+
 def _structure(tree) -> list:
     return [(jax.tree_util.keystr(p), np.shape(leaf)) for p, leaf in jax.tree_util.tree_leaves_with_path(tree)]
 
@@ -101,13 +110,8 @@ def main(argv=None) -> int:
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
     with open(a.out, "wb") as f:
         f.write(serialization.msgpack_serialize(avg))
-    meta_src = os.path.splitext(a.checkpoints[-1])[0] + ".json"
-    meta = json.load(open(meta_src)) if os.path.isfile(meta_src) else {}
-    meta["averaged_from"] = [
-        {"path": p, "env_steps": (json.load(open(os.path.splitext(p)[0] + ".json")).get("total_env_steps")
-                                  if os.path.isfile(os.path.splitext(p)[0] + ".json") else None)}
-        for p in a.checkpoints
-    ]  # fmt: skip
+    meta = _meta(a.checkpoints[-1])
+    meta["averaged_from"] = [{"path": p, "env_steps": _meta(p).get("total_env_steps")} for p in a.checkpoints]
     meta["averaging"] = report
     with open(os.path.splitext(a.out)[0] + ".json", "w") as f:
         json.dump(meta, f, indent=2, default=str)
