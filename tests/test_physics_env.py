@@ -359,6 +359,27 @@ def test_env_jit_shapes_no_nan_no_retrace_and_pd_stands(standing_env):
     assert float(s.metrics["slide"]) < 1e-3 and float(s.metrics["sink"]) == 0.0
 
 
+def test_weighted_resets_start_in_clips_by_weight_times_length(standing_env):
+    env = standing_env
+    ref = reflib.build_reference(env.spec, [reflib.standing_clip(n) for n in (30, 60, 90)])
+    # equal weights: a frame's chance, like the uniform reset; zero weight: never
+    np.testing.assert_allclose(np.exp(envlib.reset_logits(ref, [1.0, 1.0, 1.0])), [1 / 6, 2 / 6, 3 / 6], rtol=1e-6)
+    np.testing.assert_allclose(np.exp(envlib.reset_logits(ref, [3.0, 0.0, 1.0])), [0.5, 0.0, 0.5], rtol=1e-6)
+    for bad in ([1.0, 1.0], [1.0, -1.0, 1.0], [0.0, 0.0, 0.0], [1.0, np.nan, 1.0]):
+        with pytest.raises(ValueError, match="clip_weights"):
+            envlib.reset_logits(ref, bad)
+    cfg = env.cfg.copy_and_resolve_references()
+    cfg.physics = "mujoco_c"  # the cheaper compile; the reset does not step
+    weighted = envlib.TrackingEnv(ref, cfg, env.spec, clip_weights=[3.0, 0.0, 1.0])
+    reset = jax.jit(jax.vmap(weighted.reset))
+    s = reset(jax.random.split(jax.random.PRNGKey(0), 400))
+    clip, frame = np.asarray(s.info["clip"]), np.asarray(s.info["frame"])
+    assert set(clip.tolist()) == {0, 2} and 0.4 < (clip == 0).mean() < 0.6
+    starts, lens = np.asarray(ref.clip_start)[clip], np.asarray(ref.clip_len)[clip]
+    assert np.all(frame >= starts) and np.all(frame <= starts + lens - 3)  # inside its clip, 2 transitions left
+    assert np.asarray(ref.clip_of_frame)[frame].tolist() == clip.tolist()
+
+
 def test_layout_reference_has_a_real_references_layout(standing_env):
     # the capture's tracker sizes its env on layout_reference and swaps in its own reference
     env = standing_env

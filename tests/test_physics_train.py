@@ -109,6 +109,35 @@ def test_run_seed_differs_per_resume_point_and_is_deterministic():
     assert train.run_seed(7, 0) == 7
 
 
+def test_hard_clip_weights_follow_the_lost_share_and_copies_share_their_clip(tmp_path):
+    ev = {"splits": {"train_clean": {"clips": [
+        {"clip": "walk", "frames": 300, "success": True, "frames_before_failure": 299},
+        {"clip": "flip[10:70]", "frames": 60, "success": False, "frames_before_failure": 15},
+        {"clip": "run", "frames": 100, "success": False, "frames_before_failure": 0},
+    ]}}}  # fmt: skip
+    names = ["walk", "walk@mirrored", "flip[10:70]", "flip[10:70]@mirrored@x0.8", "run@x1.25"]
+    w = train.hard_clip_weights(names, ev, "train_clean", 2.0)
+    np.testing.assert_allclose(w, [1.0, 1.0, 2.5, 2.5, 3.0])  # lost 3/4 of flip's frames, all of run's
+    np.testing.assert_array_equal(train.hard_clip_weights(names, ev, boost=0.0), np.ones(5))
+    with pytest.raises(ValueError, match="no result for 1 training clip"):
+        train.hard_clip_weights(["walk", "jog@mirrored"], ev)
+    with pytest.raises(ValueError, match="no split 'heldout_clean'"):
+        train.hard_clip_weights(names, ev, "heldout_clean")
+    with pytest.raises(ValueError, match="boost must be >= 0"):
+        train.hard_clip_weights(names, ev, boost=-1.0)
+    # from the config: off by default, a clear error for a file that is not there or not JSON
+    cfg = train.default_config().copy_and_resolve_references()
+    assert cfg.data.hard_clips.eval == "" and train.load_hard_clip_weights(cfg, names) is None
+    cfg.data.hard_clips.eval, cfg.data.hard_clips.boost = str(tmp_path / "ev.json"), 1.0
+    with pytest.raises(ValueError, match="cannot read"):
+        train.load_hard_clip_weights(cfg, names)
+    (tmp_path / "ev.json").write_text("{not json")
+    with pytest.raises(ValueError, match="cannot read"):
+        train.load_hard_clip_weights(cfg, names)
+    (tmp_path / "ev.json").write_text(json.dumps(ev))
+    np.testing.assert_allclose(train.load_hard_clip_weights(cfg, names), [1.0, 1.0, 1.75, 1.75, 2.0])
+
+
 def test_adaptive_kl_moves_the_learning_rate_and_fixed_keeps_it(tmp_path):
     # Brax's adaptive-KL rule: a KL far under desired_kl / 2 raises the rate to
     # lr_max, one far over 2 x desired_kl lowers it to lr_min; "fixed" keeps it.
@@ -211,3 +240,19 @@ def test_every_experiments_config_loads_locked():
     root = load_config_file(str(Path(__file__).parent.parent / "experiments" / "train_policy_gpu_speeds_root.py"))
     assert root.env.reward.w_root == 0.1 and tuple(root.data.speeds) == (0.8, 1.0, 1.25)
     assert train.default_config().env.reward.w_root == 0.0
+
+
+def test_every_hard_clip_config_has_an_evaluation_of_all_its_training_clips(monkeypatch):
+    """A config that weights its resets reads an evaluation in the repo covering its clips (else a GPU
+    round would stop at its start, after the machine came)."""
+    from mjxmocap.config import load_config_file
+
+    repo = Path(__file__).parent.parent
+    cfgs = [load_config_file(str(p)) for p in sorted((repo / "experiments").glob("train_policy*.py"))]
+    cfgs = [c for c in cfgs if c.data.hard_clips.eval]
+    assert cfgs, "no experiments config uses data.hard_clips"
+    monkeypatch.chdir(repo)  # the path is relative to the repo root, where train_round.sh runs
+    for c in cfgs:
+        _, infos = train.load_clips(c)
+        w = train.load_hard_clip_weights(c, [i["name"] for i in infos])
+        assert w.shape == (len(infos),) and w.min() == 1.0 and w.max() > 1.0

@@ -145,11 +145,32 @@ def foot_penalty(w: ConfigDict, foot0, foot1, ref_foot0, ref_foot1, sole):
     return w.w_slide * slide + w.w_sink * sink, {"slide": slide, "sink": sink}
 
 
+def reset_logits(reference: Reference, clip_weights) -> jax.Array:
+    """Log-probabilities of a reset starting in each clip: weight x frames, normalised.
+
+    Equal weights give every frame the same chance, as the uniform reset does.
+    ValueError for a weight vector of the wrong length, a negative or
+    non-finite weight, or all zero.
+    """
+    w = np.asarray(clip_weights, np.float64)
+    if w.shape != (reference.num_clips,):
+        raise ValueError(f"clip_weights needs one weight per clip ({reference.num_clips}), got shape {w.shape}")
+    if not np.all(np.isfinite(w)) or np.any(w < 0) or not w.sum() > 0:
+        raise ValueError("clip_weights must be finite, >= 0 and not all zero")
+    p = w * np.asarray(reference.clip_len, np.float64)
+    with np.errstate(divide="ignore"):
+        return jnp.asarray(np.log(p / p.sum()), jnp.float32)
+
+
 class TrackingEnv(brax_base.Env):
     """Follow clips of a :class:`Reference` with the generated humanoid."""
 
-    def __init__(self, reference: Reference, config: ConfigDict | None = None, spec: hu.HumanoidSpec | None = None):
+    def __init__(self, reference: Reference, config: ConfigDict | None = None, spec: hu.HumanoidSpec | None = None,
+                 clip_weights=None):  # fmt: skip
+        """``clip_weights`` ([num_clips], >= 0): how often a reset starts in each clip, per frame of
+        it (None: every frame alike, as every policy so far trained; equal weights are the same)."""
         self.cfg = config or default_config()
+        self._reset_logits = None if clip_weights is None else reset_logits(reference, clip_weights)
         if self.cfg.physics not in ("mjx", "mujoco_c"):
             raise ValueError(f"physics must be 'mjx' or 'mujoco_c', got {self.cfg.physics!r}")
         self.spec = spec or hu.build(self.cfg.humanoid)
@@ -206,8 +227,13 @@ class TrackingEnv(brax_base.Env):
         ref = self.ref
         # Uniform over frames; frames too close to a clip's end move back so
         # that at least two transitions remain.
-        f = jax.random.randint(k_frame, (), 0, ref.num_frames)
-        c = ref.clip_of_frame[f]
+        if self._reset_logits is None:
+            f = jax.random.randint(k_frame, (), 0, ref.num_frames)
+            c = ref.clip_of_frame[f]
+        else:  # a clip by weight x length, then a frame of it
+            k_clip, k_in = jax.random.split(k_frame)
+            c = jax.random.categorical(k_clip, self._reset_logits)
+            f = ref.clip_start[c] + jax.random.randint(k_in, (), 0, ref.clip_len[c])
         start, length = ref.clip_start[c], ref.clip_len[c]
         f = start + jnp.minimum(f - start, length - 3)
         qpos = ref.qpos[f].at[self._hinge_q].add(

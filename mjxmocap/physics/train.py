@@ -200,6 +200,19 @@ def default_config() -> ConfigDict:
     # held-out scores stayed flat over 102 -> 174 M steps while the training
     # clips' rose: it learns the bank's clips more than walking.
     c.data.speeds = (1.0,)
+    # Hard-clip sampling (PHC's hard-negative mining, once per run rather than
+    # online): resets start in a clip with weight 1 + boost x (the share of
+    # its first 300 frames that the policy being resumed lost), read from
+    # that policy's `physics.evaluate` JSON (split `split`), per frame of the
+    # clip; its mirrors and retimed copies share its weight. Why: the
+    # uniform reset gives every frame the same chance, so the 18 of 55
+    # training clips the 330.1 M policy holds to the end get as many starts
+    # as the 37 it loses (most within 2-4 s), and the clips it has learnt
+    # keep most of the batch. "" = the uniform reset (every policy so far).
+    c.data.hard_clips = ConfigDict()
+    c.data.hard_clips.eval = ""
+    c.data.hard_clips.split = "train_clean"
+    c.data.hard_clips.boost = 0.0
     c.network = ConfigDict()
     c.network.policy_hidden = (512, 512, 256)
     c.network.value_hidden = (512, 512, 256)
@@ -324,6 +337,47 @@ def load_clips(cfg: ConfigDict, spec: hu.HumanoidSpec | None = None):
     if not clips:
         raise ValueError(f"no clips in split {cfg.data.split!r}")
     return clips, names
+
+
+def hard_clip_weights(names, evaluation: dict, split: str = "train_clean", boost: float = 2.0) -> np.ndarray:
+    """Reset weight of each training clip: 1 + boost x the share of its judged frames it lost.
+
+    ``names``: the training clips' names (``load_clips``' infos); a mirror
+    (``@mirrored``) or retimed copy (``@x0.8``) takes the weight of the clip it
+    was made from. ``evaluation``: a ``physics.evaluate`` JSON, whose
+    ``splits[split]["clips"]`` give each clip's ``frames`` judged and
+    ``frames_before_failure``. A clip tracked to the end weighs 1, one lost at
+    its first frame 1 + boost. ValueError for a split or clip the evaluation
+    lacks, or a negative boost.
+    """
+    if not float(boost) >= 0:
+        raise ValueError(f"data.hard_clips.boost must be >= 0, got {boost}")
+    splits = evaluation.get("splits", {})
+    if split not in splits:
+        raise ValueError(f"the evaluation has no split {split!r} (it has {sorted(splits)})")
+    lost = {}
+    for c in splits[split]["clips"]:
+        n = max(int(c["frames"]), 1)
+        lost[c["clip"]] = 0.0 if c["success"] else float(np.clip(1 - c["frames_before_failure"] / n, 0, 1))
+    base = [n.split("@")[0] for n in names]
+    missing = sorted({b for b in base if b not in lost})
+    if missing:
+        raise ValueError(f"the evaluation's {split!r} has no result for {len(missing)} training clip(s), e.g. "
+                         f"{missing[:3]}: evaluate the resumed policy on the same split and data settings")  # fmt: skip
+    return np.array([1.0 + float(boost) * lost[b] for b in base])
+
+
+def load_hard_clip_weights(cfg: ConfigDict, names) -> np.ndarray | None:
+    """``hard_clip_weights`` from ``data.hard_clips`` (None when its eval is ""); clear errors for a bad file."""
+    h = cfg.data.hard_clips
+    if not h.eval:
+        return None
+    try:
+        with open(h.eval) as f:
+            evaluation = json.load(f)
+    except (OSError, json.JSONDecodeError) as e:
+        raise ValueError(f"data.hard_clips.eval: cannot read {h.eval!r}: {e}") from None
+    return hard_clip_weights(names, evaluation, h.split, float(h.boost))
 
 
 def network_factory(cfg: ConfigDict):
@@ -497,14 +551,22 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         else:
             infos = [{"name": f"clip{i}"} for i in range(len(clips))]
         ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz, ground_feet=cfg.data.ground_feet)
-        env = envlib.TrackingEnv(ref, cfg.env, spec)
+        weights = load_hard_clip_weights(cfg, [i.get("name", "") for i in infos])
+        env = envlib.TrackingEnv(ref, cfg.env, spec, clip_weights=weights)
         log(f"{len(clips)} clips, {ref.num_frames} frames")
+        if weights is not None:
+            lens = np.asarray(ref.clip_len, np.float64)
+            hard = weights > 1.0
+            now, before = (lens * weights)[hard].sum() / (lens * weights).sum(), lens[hard].sum() / lens.sum()
+            log(f"hard clips ({cfg.data.hard_clips.eval}, boost {float(cfg.data.hard_clips.boost):g}): "
+                f"weights {weights.min():.2f}-{weights.max():.2f}; resets on clips the policy lost: "
+                f"{now:.0%} (uniform: {before:.0%})")  # fmt: skip
         if float(cfg.push.prob) > 0:
             env = PushWrapper(env, cfg.push)
             log(f"pushes: p {float(cfg.push.prob):.4f} per control step, "
                 f"{float(cfg.push.speed_min)}-{float(cfg.push.speed_max)} m/s")
     else:
-        infos = []
+        infos, weights = [], None
     obs_size, act_size = env.observation_size, env.action_size
     prior_steps, restore = 0, None
     if resume:
@@ -521,6 +583,7 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         "config": cfg.to_dict(), "clips": [i.get("name", "") for i in infos], "device": str(jax.devices()[0]),
         "devices": num_devices, "processes": jax.process_count(), "host": platform.node(),
         "obs_size": obs_size, "action_size": act_size, "seed": seed,
+        "reset_weights": None if weights is None else [round(float(w), 4) for w in weights],
     }  # fmt: skip
 
     def progress(step, metrics):
