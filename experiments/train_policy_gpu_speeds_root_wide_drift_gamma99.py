@@ -28,6 +28,12 @@ CPU check (2026-12-24, MuJoCo C, 16 envs, `--set env.physics=mujoco_c ppo.num_en
 ppo.batch_size=16 ppo.num_minibatches=4 ppo.num_timesteps=20480 ppo.num_evals=2
 ppo.training_metrics_steps=5000`, 2 min 21 s): resumes the 330.1 M state with its critic and
 trains (checkpoint JSON: discounting 0.99).
+
+GPU round 18 (2026-12-24, one H200, docs/MEASUREMENTS.md "The discount A/B"): 17.0 M steps
+(349.2 -> 366.3 M) beside the drift recipe. Held-out clean 1/8, 59.0 frames, 119.6 mm (the
+shipped 330.1 M policy: 57.2, 119.2); training clips 87.7 frames (88.3); capture on the bank
+clips even (MPJPE 1.001x); make demo slides 1.12x (lower on 1 of 4 seeds). Not shipped; closed
+at this budget: the longer horizon did not make a clip last longer.
 """
 
 import os
