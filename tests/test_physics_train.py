@@ -125,6 +125,8 @@ def test_hard_clip_weights_follow_the_lost_share_and_copies_share_their_clip(tmp
         train.hard_clip_weights(names, ev, "heldout_clean")
     with pytest.raises(ValueError, match="boost must be >= 0"):
         train.hard_clip_weights(names, ev, boost=-1.0)
+    with pytest.raises(ValueError, match="not a physics.evaluate result"):
+        train.hard_clip_weights(names, {"splits": {"train_clean": {"clips": [{"clip": "walk"}]}}})
     # from the config: off by default, a clear error for a file that is not there or not JSON
     cfg = train.default_config().copy_and_resolve_references()
     assert cfg.data.hard_clips.eval == "" and train.load_hard_clip_weights(cfg, names) is None
@@ -134,8 +136,15 @@ def test_hard_clip_weights_follow_the_lost_share_and_copies_share_their_clip(tmp
     (tmp_path / "ev.json").write_text("{not json")
     with pytest.raises(ValueError, match="cannot read"):
         train.load_hard_clip_weights(cfg, names)
+    config = str(Path(__file__).parent.parent / "experiments" / "train_policy_cpu.py")
+    cli = ["--config", config, "--out", str(tmp_path / "run"), "--set", f"data.hard_clips.eval={tmp_path / 'ev.json'}"]
+    assert train.main(cli) == 2  # refused before any clip loads: an error line, no traceback
     (tmp_path / "ev.json").write_text(json.dumps(ev))
     np.testing.assert_allclose(train.load_hard_clip_weights(cfg, names), [1.0, 1.0, 1.75, 1.75, 2.0])
+    train.check_hard_clips(cfg)
+    cfg.data.hard_clips.split = "train_noisy"
+    with pytest.raises(ValueError, match="no split 'train_noisy'"):
+        train.check_hard_clips(cfg)
 
 
 def test_adaptive_kl_moves_the_learning_rate_and_fixed_keeps_it(tmp_path):

@@ -356,9 +356,13 @@ def hard_clip_weights(names, evaluation: dict, split: str = "train_clean", boost
     if split not in splits:
         raise ValueError(f"the evaluation has no split {split!r} (it has {sorted(splits)})")
     lost = {}
-    for c in splits[split]["clips"]:
-        n = max(int(c["frames"]), 1)
-        lost[c["clip"]] = 0.0 if c["success"] else float(np.clip(1 - c["frames_before_failure"] / n, 0, 1))
+    try:
+        for c in splits[split]["clips"]:
+            n = max(int(c["frames"]), 1)
+            lost[c["clip"]] = 0.0 if c["success"] else float(np.clip(1 - c["frames_before_failure"] / n, 0, 1))
+    except (KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"the evaluation's {split!r} is not a physics.evaluate result (per clip: clip, frames, "
+                         f"success, frames_before_failure): {e!r}") from None  # fmt: skip
     base = [n.split("@")[0] for n in names]
     missing = sorted({b for b in base if b not in lost})
     if missing:
@@ -367,17 +371,30 @@ def hard_clip_weights(names, evaluation: dict, split: str = "train_clean", boost
     return np.array([1.0 + float(boost) * lost[b] for b in base])
 
 
-def load_hard_clip_weights(cfg: ConfigDict, names) -> np.ndarray | None:
-    """``hard_clip_weights`` from ``data.hard_clips`` (None when its eval is ""); clear errors for a bad file."""
-    h = cfg.data.hard_clips
-    if not h.eval:
-        return None
+def _read_hard_clip_eval(h: ConfigDict) -> dict:
     try:
         with open(h.eval) as f:
             evaluation = json.load(f)
     except (OSError, json.JSONDecodeError) as e:
         raise ValueError(f"data.hard_clips.eval: cannot read {h.eval!r}: {e}") from None
-    return hard_clip_weights(names, evaluation, h.split, float(h.boost))
+    if not isinstance(evaluation, dict):
+        raise ValueError(f"data.hard_clips.eval: {h.eval!r} is not a physics.evaluate result")
+    return evaluation
+
+
+def check_hard_clips(cfg: ConfigDict) -> None:
+    """Before any clip loads: ``data.hard_clips``' file reads, has its split, and the boost is >= 0."""
+    h = cfg.data.hard_clips
+    if h.eval:
+        hard_clip_weights([], _read_hard_clip_eval(h), h.split, float(h.boost))
+
+
+def load_hard_clip_weights(cfg: ConfigDict, names) -> np.ndarray | None:
+    """``hard_clip_weights`` from ``data.hard_clips`` (None when its eval is ""); clear errors for a bad file."""
+    h = cfg.data.hard_clips
+    if not h.eval:
+        return None
+    return hard_clip_weights(names, _read_hard_clip_eval(h), h.split, float(h.boost))
 
 
 def network_factory(cfg: ConfigDict):
@@ -656,6 +673,7 @@ def main(argv=None):
         cfg = apply_overrides(load_config_file(a.config), a.set)
         check_devices(cfg)
         lr_schedule(cfg.ppo)
+        check_hard_clips(cfg)
         if a.resume and not os.path.exists(a.resume):
             raise ValueError(f"--resume {a.resume!r} does not exist")
         if a.value_from and (not a.resume or not os.path.exists(a.value_from)):
