@@ -8,7 +8,12 @@
 # 3. the capture on the 8 held-out bank clips, full mode, MuJoCo C, one run per
 #    seed (default 0 1 2 3), which evaluate's JSONs compare seed by seed;
 # 4. the demo clip, with and without make demo's --calib, one run per seed,
-#    from the detections in demo_out/detections.npz (make demo writes them);
+#    from the detections in demo_out/detections.npz (make demo writes them); CALIB_SEEDS (default
+#    none) adds seeds of the calibrated run alone: one policy's demo sliding spreads 21-34 mm over
+#    seeds, so 4 seeds tell a 10 % difference only roughly (docs/MEASUREMENTS.md, "The discount A/B").
+#    The shipped policy's seeds 4-11 are in runs/fresh_shipped330 on the dev machine: compare_judged
+#    on two such folders compares the seeds both hold; judged_table gives folders whose baseline
+#    holds other seeds a table of their own;
 # 5. the tracking of 1. with the push recipe's shoves (physics.evaluate --push 0.0333,
 #    0.2-0.6 m/s): whether a policy recovers from being knocked off its reference
 #    (the 330.1 M policy: training clips 88.3 -> 58.4 frames; docs/MEASUREMENTS.md, "Pushes").
@@ -45,6 +50,12 @@ if [ -f demo_out/detections.npz ]; then
     for D in demo calib; do mkdir -p "$OUT/${D}_s$S"; cp demo_out/detections.npz "$OUT/${D}_s$S/"; done
     $PY -m mjxmocap.infer --video assets/video/sports2d_demo.mp4 --out "$OUT/demo_s$S" --seed $S --policy "$P" \
       --reuse-detections --no-render --no-overlay --quiet
+    $PY -m mjxmocap.infer --video assets/video/sports2d_demo.mp4 --calib assets/video/sports2d_demo_calib.toml \
+      --out "$OUT/calib_s$S" --seed $S --policy "$P" --reuse-detections --no-render --no-overlay --quiet
+  done
+  for S in ${CALIB_SEEDS:-}; do
+    echo "== demo clip with --calib, seed $S ($(date -u +%H:%M:%S))"
+    mkdir -p "$OUT/calib_s$S"; cp demo_out/detections.npz "$OUT/calib_s$S/"
     $PY -m mjxmocap.infer --video assets/video/sports2d_demo.mp4 --calib assets/video/sports2d_demo_calib.toml \
       --out "$OUT/calib_s$S" --seed $S --policy "$P" --reuse-detections --no-render --no-overlay --quiet
   done
