@@ -145,8 +145,8 @@ def foot_penalty(w: ConfigDict, foot0, foot1, ref_foot0, ref_foot1, sole):
     return w.w_slide * slide + w.w_sink * sink, {"slide": slide, "sink": sink}
 
 
-def reset_logits(reference: Reference, clip_weights) -> jax.Array:
-    """Log-probabilities of a reset starting in each clip: weight x frames, normalised.
+def reset_probs(reference: Reference, clip_weights) -> np.ndarray:
+    """Chance of a reset starting in each clip: weight x frames, normalised (float64).
 
     Equal weights give every frame the same chance, as the uniform reset does.
     ValueError for a weight vector of the wrong length, a negative or
@@ -158,8 +158,13 @@ def reset_logits(reference: Reference, clip_weights) -> jax.Array:
     if not np.all(np.isfinite(w)) or np.any(w < 0) or not w.sum() > 0:
         raise ValueError("clip_weights must be finite, >= 0 and not all zero")
     p = w * np.asarray(reference.clip_len, np.float64)
+    return p / p.sum()
+
+
+def reset_logits(reference: Reference, clip_weights) -> jax.Array:
+    """``reset_probs`` as float32 log-probabilities (zero weight: -inf), for ``jax.random.categorical``."""
     with np.errstate(divide="ignore"):
-        return jnp.asarray(np.log(p / p.sum()), jnp.float32)
+        return jnp.asarray(np.log(reset_probs(reference, clip_weights)), jnp.float32)
 
 
 class TrackingEnv(brax_base.Env):

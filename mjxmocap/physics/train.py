@@ -572,9 +572,9 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         env = envlib.TrackingEnv(ref, cfg.env, spec, clip_weights=weights)
         log(f"{len(clips)} clips, {ref.num_frames} frames")
         if weights is not None:
-            lens = np.asarray(ref.clip_len, np.float64)
             hard = weights > 1.0
-            now, before = (lens * weights)[hard].sum() / (lens * weights).sum(), lens[hard].sum() / lens.sum()
+            now = envlib.reset_probs(ref, weights)[hard].sum()
+            before = envlib.reset_probs(ref, np.ones_like(weights))[hard].sum()
             log(f"hard clips ({cfg.data.hard_clips.eval}, boost {float(cfg.data.hard_clips.boost):g}): "
                 f"weights {weights.min():.2f}-{weights.max():.2f}; resets on clips the policy lost: "
                 f"{now:.0%} (uniform: {before:.0%})")  # fmt: skip
