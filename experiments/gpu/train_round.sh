@@ -6,7 +6,10 @@
 # gpu_in/ may hold: policy/policy_latest.{msgpack,json}, vae/, denoiser/, jc.tgz
 # Carry [".whl", "gpu_in"]; the carry limit is 64 MiB with the tracked files, so leave
 # pyopengl, glfw, tensorboardx and mujoco_studio out of .whl (training renders nothing;
-# mujoco imports GL inside try/except and never imports mujoco.studio).
+# mujoco imports GL inside try/except and never imports mujoco.studio). Tracked files (44 MB)
+# and .whl (21 MB) leave about 2 MB: a cold call resuming an A/B from a round's checkpoints
+# needs `python -m experiments.gpu.carry_in runs/gpu_sNN/callK --hide` (float16 copies with the
+# critic into gpu_in/, and the lifting models and demo video set aside) and `--restore` after.
 # TRAIN_ARGS is appended to the policy trainer (e.g. "--set ppo.num_evals=200");
 # CONFIG picks its config file (default experiments/train_policy_gpu.py); CONFIG_B
 # (and TRAIN_ARGS_B) adds a second trainer beside it for an A/B from the same start:
