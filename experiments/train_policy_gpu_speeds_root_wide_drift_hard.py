@@ -23,6 +23,14 @@ critic. The weights come from the training state's own evaluation: a
 round that resumes another checkpoint should point `data.hard_clips.eval`
 at that one's (`--set data.hard_clips.eval=...`).
 
+GPU round 19 (2026-12-24) ran it from the 366.3 M state beside the drift
+recipe, 12.8 M env steps each: both held the training clips lost early
+longer (39.4 -> 44.1 frames for the drift recipe, 45.4 with hard clips),
+neither was shipped (docs/MEASUREMENTS.md, "The hard-clip A/B"), and this
+arm's 379.0 M checkpoint is the training state since. The weights now come
+from that checkpoint's evaluation (`policy_hard_379.0M_eval_mujoco_c_speed1.json`):
+1.00-2.79, resets on the clips it loses 72 % (uniform: 55 %).
+
     RESUME_FROM=assets/policy/training_state.msgpack LIFT=0 JC=0 MEM_AB=0.42 \
         CONFIG=experiments/train_policy_gpu_speeds_root_wide_drift.py \
         CONFIG_B=experiments/train_policy_gpu_speeds_root_wide_drift_hard.py bash experiments/gpu/train_round.sh 530
@@ -45,6 +53,6 @@ from mjxmocap.config import load_config_file
 def get_config():
     here = os.path.dirname(os.path.abspath(__file__))
     c = load_config_file(os.path.join(here, "train_policy_gpu_speeds_root_wide_drift.py")).unlock()
-    c.data.hard_clips.eval = "experiments/results/policy_drift_366.3M_eval_mujoco_c_speed1.json"
+    c.data.hard_clips.eval = "experiments/results/policy_hard_379.0M_eval_mujoco_c_speed1.json"
     c.data.hard_clips.boost = 2.0
     return c.lock()
