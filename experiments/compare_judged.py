@@ -27,19 +27,36 @@ import platform
 import re
 import sys
 
+import numpy as np
+
 from mjxmocap.jsonio import dump_json
 
 # (figure, higher is better)
 TRACKING = (("success_rate", True), ("mean_frames_before_failure", True), ("mean_body_error_mm", False))
 CAPTURE = (("mpjpe_mm", False), ("pa_mpjpe_mm", False), ("e_s_mm", False), ("foot_sliding_mm", False),
            ("jitter_m_s3", False), ("success_frames", True))  # fmt: skip
-DEMO = (("success_share", True), ("foot_sliding_mm", False), ("floating_mm", False),
-        ("penetration_mean_mm", False), ("jitter_m_s3", False))  # fmt: skip
+# foot_sliding_tracked_mm: the sliding over the frames the humanoid tracked; failure_runs: how many
+# times tracking failed (runs of failed frames, from motion.npz), each a reset onto the estimate, a jump
+# that adds sliding and jitter (docs/MEASUREMENTS.md, "Where the calibrated demo's extra sliding comes from")
+DEMO = (("success_share", True), ("foot_sliding_mm", False), ("foot_sliding_tracked_mm", False),
+        ("failure_runs", False), ("floating_mm", False), ("penetration_mean_mm", False),
+        ("jitter_m_s3", False))  # fmt: skip
 
 
 def _load(path: str) -> dict:
     with open(path) as f:
         return json.load(f)
+
+
+def failure_runs(motion_npz: str) -> int | None:
+    """How many runs of failed frames a capture's per-frame ``success`` holds (None without the file)."""
+    if not os.path.isfile(motion_npz):
+        return None
+    with np.load(motion_npz) as z:
+        if "success" not in z.files:
+            return None
+        failed = ~np.asarray(z["success"], bool)
+    return int(failed[0]) + int(np.sum(failed[1:] & ~failed[:-1])) if failed.size else 0
 
 
 def read_judged(folder: str) -> dict:
@@ -59,7 +76,10 @@ def read_judged(folder: str) -> dict:
     for kind in ("demo", "calib"):
         for p in glob.glob(os.path.join(folder, f"{kind}_s*", "summary.json")):
             seed = re.search(rf"{kind}_s(\d+)", p).group(1)
-            out[kind][seed] = _load(p)["quality"]
+            out[kind][seed] = dict(_load(p)["quality"])
+            runs = failure_runs(os.path.join(os.path.dirname(p), "motion.npz"))
+            if runs is not None:
+                out[kind][seed]["failure_runs"] = runs
     if not any(out.values()):
         raise ValueError(f"{folder} holds nothing judge_candidate.sh writes")
     return out

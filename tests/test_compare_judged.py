@@ -72,3 +72,24 @@ def test_tracking_is_also_paired_clip_by_clip(tmp_path):
     lines = []
     cj._print(res, ["a", "b"], log=lines.append)
     assert any("per clip: B holds longer on 1, shorter on 0 of 3; lower error on 2" in ln for ln in lines)
+
+
+def test_failure_runs_count_each_run_of_failed_frames_once(tmp_path):
+    import numpy as np
+
+    def npz(name, success):
+        p = tmp_path / name
+        np.savez(p, success=np.array(success, bool), joints=np.zeros((len(success), 3)))
+        return str(p)
+
+    assert cj.failure_runs(npz("a.npz", [1, 0, 1, 1, 0, 0, 1, 0])) == 3
+    assert cj.failure_runs(npz("b.npz", [0, 0, 1])) == 1
+    assert cj.failure_runs(npz("c.npz", [1, 1])) == 0
+    assert cj.failure_runs(str(tmp_path / "missing.npz")) is None
+    # read beside a demo summary, compared seed by seed
+    a = _folder(tmp_path, "fa", 50.0, {0: 100.0}, 0.9)
+    b = _folder(tmp_path, "fb", 50.0, {0: 100.0}, 0.8)
+    np.savez(tmp_path / "fa" / "calib_s0" / "motion.npz", success=np.array([1, 0, 1, 1], bool))
+    np.savez(tmp_path / "fb" / "calib_s0" / "motion.npz", success=np.array([0, 1, 0, 1], bool))
+    r = cj.compare(cj.read_judged(a), cj.read_judged(b))["calib"]["failure_runs"]
+    assert (r["a_mean"], r["b_mean"], r["b_lower_on"]) == (1.0, 2.0, 0)
