@@ -6,7 +6,8 @@ whose ``success`` marks the frames the humanoid tracked. A failed frame is a
 reset onto the estimate, a jump that adds foot sliding and jitter. This pools
 the seeds of one or more folders per policy and prints, per run kind: the
 failed frames and failure runs per capture, in the first window and after it,
-and the frames that fail in more than a given share of the captures.
+the frames that fail in more than a given share of the captures, and the
+pelvis's pace over tracked frames at the clip's start and after it.
 
     python -m experiments.demo_failures \\
         shipped=runs/judge_330_drift,runs/fresh_shipped330 \\
@@ -24,19 +25,42 @@ import numpy as np
 KINDS = ("calib", "demo")
 
 
-def load_success(folders, kind: str) -> np.ndarray:
-    """(captures, frames) bool: the per-frame success of every ``{kind}_sN/motion.npz`` under the folders."""
-    rows = []
+def load_captures(folders, kind: str):
+    """The ``{kind}_sN/motion.npz`` captures under the folders: per-frame success (captures, frames) bool,
+    and the pelvis's horizontal speed (captures, frames - 1) in m/s (``joints`` z up, ``fps``)."""
+    rows, speeds = [], []
     for d in folders:
         for p in sorted(glob.glob(os.path.join(d, f"{kind}_s*", "motion.npz"))):
             with np.load(p) as z:
                 rows.append(np.asarray(z["success"], bool))
+                j = np.asarray(z["joints"], float)
+                speeds.append(np.linalg.norm(np.diff(j[:, 0, :2], axis=0), axis=1) * float(z["fps"]))
     if not rows:
-        return np.zeros((0, 0), bool)
+        return np.zeros((0, 0), bool), np.zeros((0, 0))
     n = {len(r) for r in rows}
     if len(n) != 1:
         raise ValueError(f"{kind} captures of different lengths {sorted(n)} in {folders}: not the same clip")
-    return np.stack(rows)
+    return np.stack(rows), np.stack(speeds)
+
+
+def load_success(folders, kind: str) -> np.ndarray:
+    """(captures, frames) bool: the per-frame success of every ``{kind}_sN/motion.npz`` under the folders."""
+    return load_captures(folders, kind)[0]
+
+
+def pelvis_pace(success: np.ndarray, speed: np.ndarray, start: int = 15) -> dict:
+    """Mean pelvis horizontal speed over steps between two tracked frames: the first ``start`` steps and after.
+
+    A reset's jump is left out (a step touching a failed frame), so this is the pace of the estimate the
+    humanoid followed; a pace at the clip's start unlike the rest is an estimate that has not settled."""
+    ok = success[:, 1:] & success[:, :-1]
+
+    def mean(sl):
+        v = [speed[i, sl][ok[i, sl]].mean() for i in range(len(speed)) if ok[i, sl].any()]
+        return float(np.mean(v)) if v else None
+
+    return {"first_steps": start, "pelvis_speed_start_m_s": mean(slice(0, start)),
+            "pelvis_speed_after_m_s": mean(slice(start, None))}  # fmt: skip
 
 
 def summarise(success: np.ndarray, window: int = 48, share: float = 0.2) -> dict:
@@ -69,8 +93,11 @@ def main(argv=None) -> int:
             missing = [d for d in dirs if not os.path.isdir(d)]
             if missing:
                 raise ValueError(f"no such folder: {missing[0]}")
-            result[name] = {k: summarise(s, args.window, args.share)
-                            for k in KINDS if (s := load_success(dirs, k)).size}  # fmt: skip
+            result[name] = {}
+            for k in KINDS:
+                success, speed = load_captures(dirs, k)
+                if success.size:
+                    result[name][k] = {**summarise(success, args.window, args.share), **pelvis_pace(success, speed)}
             if not result[name]:
                 raise ValueError(f"{folders}: no demo_sN/ or calib_sN/ captures with a motion.npz")
     except (OSError, ValueError, KeyError) as e:
@@ -83,6 +110,8 @@ def main(argv=None) -> int:
                   f"({r['failed_in_first_window']:.2f} in frames 0-{r['first_window'] - 1}, "
                   f"{r['failed_after_first_window']:.2f} after), {r['failure_runs_per_capture']:.2f} failure runs; "
                   f"failing in > {args.share:.0%}: {often or 'none'}")  # fmt: skip
+            print(f"{'':18s} pelvis pace on tracked frames: {r['pelvis_speed_start_m_s'] or 0:.2f} m/s in the first "
+                  f"{r['first_steps']} steps, {r['pelvis_speed_after_m_s'] or 0:.2f} after")  # fmt: skip
     if args.out:
         out = {"policies": result, "command": "python -m experiments.demo_failures " + " ".join(argv or sys.argv[1:])}
         with open(args.out, "w") as f:

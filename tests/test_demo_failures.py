@@ -7,10 +7,12 @@ import numpy as np
 from experiments import demo_failures as df
 
 
-def _capture(root, folder, kind, seed, success):
+def _capture(root, folder, kind, seed, success, pace=1.0):
     d = root / folder / f"{kind}_s{seed}"
     d.mkdir(parents=True)
-    np.savez(d / "motion.npz", success=np.array(success, bool))
+    joints = np.zeros((len(success), 24, 3))
+    joints[:, 0, 0] = np.arange(len(success)) * pace / 30.0  # the pelvis walks along x at `pace` m/s
+    np.savez(d / "motion.npz", success=np.array(success, bool), joints=joints, fps=np.float64(30.0))
 
 
 def test_counts_pool_the_seeds_of_several_folders(tmp_path, capsys):
@@ -38,3 +40,18 @@ def test_clips_of_different_lengths_or_empty_folders_are_clear_errors(tmp_path, 
     assert df.main([f"p={tmp_path / 'e'}"]) == 2
     assert "no demo_sN/ or calib_sN/" in capsys.readouterr().err
     assert df.main(["nameonly"]) == 2
+
+
+def test_pelvis_pace_leaves_out_the_reset_jumps():
+    success = np.array([[1, 1, 1, 0, 1, 1, 1]], bool)
+    speed = np.array([[2.0, 2.0, 9.0, 9.0, 1.0, 1.0]])  # steps 2-3 touch the failed frame 3: left out
+    r = df.pelvis_pace(success, speed, start=2)
+    assert r["pelvis_speed_start_m_s"] == 2.0 and r["pelvis_speed_after_m_s"] == 1.0
+
+
+def test_cli_reports_the_pace_from_the_joints(tmp_path):
+    _capture(tmp_path, "j", "calib", 0, [1] * 40, pace=1.5)
+    out = tmp_path / "o.json"
+    assert df.main([f"p={tmp_path / 'j'}", "--out", str(out)]) == 0
+    r = json.loads(out.read_text())["policies"]["p"]["calib"]
+    assert abs(r["pelvis_speed_start_m_s"] - 1.5) < 1e-9 and abs(r["pelvis_speed_after_m_s"] - 1.5) < 1e-9
