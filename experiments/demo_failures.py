@@ -16,11 +16,12 @@ pelvis's pace over tracked frames at the clip's start and after it.
 
 import argparse
 import glob
-import json
 import os
 import sys
 
 import numpy as np
+
+from mjxmocap.jsonio import dump_json
 
 KINDS = ("calib", "demo")
 
@@ -114,8 +115,7 @@ def main(argv=None) -> int:
                   f"{r['first_steps']} steps, {r['pelvis_speed_after_m_s'] or 0:.2f} after")  # fmt: skip
     if args.out:
         out = {"policies": result, "command": "python -m experiments.demo_failures " + " ".join(argv or sys.argv[1:])}
-        with open(args.out, "w") as f:
-            json.dump(out, f, indent=2)
+        dump_json(args.out, out)
         print("wrote", args.out)
     return 0
 

@@ -22,6 +22,8 @@ import sys
 
 import numpy as np
 
+from mjxmocap.jsonio import dump_json
+
 GROUPS = ("held (weight 1)", "lost late (< half lost)", "lost early (>= half lost)")
 
 
@@ -93,8 +95,7 @@ def main(argv=None) -> int:
     if args.out:
         result.update(weights_from=args.weights_from, evaluations=dict(a.partition("=")[::2] for a in args.evaluations),
                       command="python -m experiments.hard_clip_gain " + " ".join(argv or sys.argv[1:]))  # fmt: skip
-        with open(args.out, "w") as f:
-            json.dump(result, f, indent=2)
+        dump_json(args.out, result)
         print("wrote", args.out)
     return 0
 
