@@ -33,6 +33,8 @@ def load_captures(folders, kind: str):
     for d in folders:
         for p in sorted(glob.glob(os.path.join(d, f"{kind}_s*", "motion.npz"))):
             with np.load(p) as z:
+                if "up_axis" in z.files and str(z["up_axis"]) != "Z":
+                    raise ValueError(f"{p}: up axis {z['up_axis']}, not Z")
                 rows.append(np.asarray(z["success"], bool))
                 j = np.asarray(z["joints"], float)
                 speeds.append(np.linalg.norm(np.diff(j[:, 0, :2], axis=0), axis=1) * float(z["fps"]))

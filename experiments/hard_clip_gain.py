@@ -28,12 +28,11 @@ GROUPS = ("held (weight 1)", "lost late (< half lost)", "lost early (>= half los
 
 
 def lost_share(evaluation: dict, split: str = "train_clean") -> dict:
-    """Clip -> share of its judged frames lost (0 for a clip held to the end), as hard_clip_weights reads it."""
-    out = {}
-    for c in evaluation["splits"][split]["clips"]:
-        n = max(int(c["frames"]), 1)
-        out[c["clip"]] = 0.0 if c["success"] else float(np.clip(1 - c["frames_before_failure"] / n, 0, 1))
-    return out
+    """Clip -> share of its judged frames lost (0 for a clip held to the end): hard_clip_weights at boost 1, less 1."""
+    from mjxmocap.physics.train import hard_clip_weights
+
+    names = [c["clip"] for c in evaluation["splits"][split]["clips"]]
+    return {n: float(w) - 1.0 for n, w in zip(names, hard_clip_weights(names, evaluation, split, 1.0), strict=True)}
 
 
 def group_of(share: float) -> str:
