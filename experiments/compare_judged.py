@@ -48,6 +48,14 @@ def _load(path: str) -> dict:
         return json.load(f)
 
 
+def count_failure_runs(success) -> np.ndarray:
+    """Runs of failed frames in per-frame ``success`` [..., frames] (bool): one count per leading index."""
+    failed = ~np.asarray(success, bool)
+    if failed.shape[-1] == 0:
+        return np.zeros(failed.shape[:-1], int)
+    return failed[..., 0].astype(int) + np.sum(failed[..., 1:] & ~failed[..., :-1], axis=-1)
+
+
 def failure_runs(motion_npz: str) -> int | None:
     """How many runs of failed frames a capture's per-frame ``success`` holds (None without the file)."""
     if not os.path.isfile(motion_npz):
@@ -55,8 +63,7 @@ def failure_runs(motion_npz: str) -> int | None:
     with np.load(motion_npz) as z:
         if "success" not in z.files:
             return None
-        failed = ~np.asarray(z["success"], bool)
-    return int(failed[0]) + int(np.sum(failed[1:] & ~failed[:-1])) if failed.size else 0
+        return int(count_failure_runs(z["success"]))
 
 
 def read_judged(folder: str) -> dict:

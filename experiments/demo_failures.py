@@ -21,6 +21,7 @@ import sys
 
 import numpy as np
 
+from experiments.compare_judged import count_failure_runs
 from mjxmocap.jsonio import dump_json
 
 KINDS = ("calib", "demo")
@@ -33,7 +34,7 @@ def load_captures(folders, kind: str):
     for d in folders:
         for p in sorted(glob.glob(os.path.join(d, f"{kind}_s*", "motion.npz"))):
             with np.load(p) as z:
-                if "up_axis" in z.files and str(z["up_axis"]) != "Z":
+                if "up_axis" in z.files and str(z["up_axis"]).upper() != "Z":
                     raise ValueError(f"{p}: up axis {z['up_axis']}, not Z")
                 rows.append(np.asarray(z["success"], bool))
                 j = np.asarray(z["joints"], float)
@@ -69,7 +70,7 @@ def pelvis_pace(success: np.ndarray, speed: np.ndarray, start: int = 15) -> dict
 def summarise(success: np.ndarray, window: int = 48, share: float = 0.2) -> dict:
     """Failure counts per capture (all, first window, after it), failure runs, and the frames failing often."""
     failed = ~success
-    runs = failed[:, :1].sum(1) + (failed[:, 1:] & ~failed[:, :-1]).sum(1)
+    runs = count_failure_runs(success)
     rate = failed.mean(0)
     return {"captures": int(len(success)), "frames": int(success.shape[1]),
             "failed_frames_per_capture": float(failed.sum(1).mean()),

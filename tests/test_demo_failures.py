@@ -7,12 +7,13 @@ import numpy as np
 from experiments import demo_failures as df
 
 
-def _capture(root, folder, kind, seed, success, pace=1.0):
+def _capture(root, folder, kind, seed, success, pace=1.0, up="z"):  # infer writes up_axis "z"
     d = root / folder / f"{kind}_s{seed}"
     d.mkdir(parents=True)
     joints = np.zeros((len(success), 24, 3))
     joints[:, 0, 0] = np.arange(len(success)) * pace / 30.0  # the pelvis walks along x at `pace` m/s
-    np.savez(d / "motion.npz", success=np.array(success, bool), joints=joints, fps=np.float64(30.0))
+    np.savez(d / "motion.npz", success=np.array(success, bool), joints=joints, fps=np.float64(30.0),
+             up_axis=np.str_(up))
 
 
 def test_counts_pool_the_seeds_of_several_folders(tmp_path, capsys):
@@ -55,3 +56,9 @@ def test_cli_reports_the_pace_from_the_joints(tmp_path):
     assert df.main([f"p={tmp_path / 'j'}", "--out", str(out)]) == 0
     r = json.loads(out.read_text())["policies"]["p"]["calib"]
     assert abs(r["pelvis_speed_start_m_s"] - 1.5) < 1e-9 and abs(r["pelvis_speed_after_m_s"] - 1.5) < 1e-9
+
+
+def test_a_capture_with_another_up_axis_is_refused(tmp_path, capsys):
+    _capture(tmp_path, "y", "calib", 0, [1] * 5, up="y")
+    assert df.main([f"p={tmp_path / 'y'}"]) == 2
+    assert "not Z" in capsys.readouterr().err

@@ -44,20 +44,23 @@ for S in $SEEDS; do
   echo "== capture, seed $S ($(date -u +%H:%M:%S))"
   $PY -m mjxmocap.evaluate --modes full --seed $S --physics mujoco_c --policy "$P" --out "$OUT/capture_s$S.json" | grep -E "^full"
 done
+# calib_run SEED: make demo's calibrated capture of the demo clip into $OUT/calib_sSEED
+calib_run() {
+  $PY -m mjxmocap.infer --video assets/video/sports2d_demo.mp4 --calib assets/video/sports2d_demo_calib.toml \
+    --out "$OUT/calib_s$1" --seed $1 --policy "$P" --reuse-detections --no-render --no-overlay --quiet
+}
 if [ -f demo_out/detections.npz ]; then
   for S in $SEEDS; do
     echo "== demo clip, seed $S ($(date -u +%H:%M:%S))"
     for D in demo calib; do mkdir -p "$OUT/${D}_s$S"; cp demo_out/detections.npz "$OUT/${D}_s$S/"; done
     $PY -m mjxmocap.infer --video assets/video/sports2d_demo.mp4 --out "$OUT/demo_s$S" --seed $S --policy "$P" \
       --reuse-detections --no-render --no-overlay --quiet
-    $PY -m mjxmocap.infer --video assets/video/sports2d_demo.mp4 --calib assets/video/sports2d_demo_calib.toml \
-      --out "$OUT/calib_s$S" --seed $S --policy "$P" --reuse-detections --no-render --no-overlay --quiet
+    calib_run $S
   done
   for S in ${CALIB_SEEDS:-}; do
     echo "== demo clip with --calib, seed $S ($(date -u +%H:%M:%S))"
     mkdir -p "$OUT/calib_s$S"; cp demo_out/detections.npz "$OUT/calib_s$S/"
-    $PY -m mjxmocap.infer --video assets/video/sports2d_demo.mp4 --calib assets/video/sports2d_demo_calib.toml \
-      --out "$OUT/calib_s$S" --seed $S --policy "$P" --reuse-detections --no-render --no-overlay --quiet
+    calib_run $S
   done
 else
   echo "(no demo_out/detections.npz: run make demo once for the demo-clip rows)"
