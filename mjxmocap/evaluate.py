@@ -269,6 +269,8 @@ def main(argv=None) -> int:
     ap.add_argument("--hypotheses", type=int, default=1, help="captures per window, best kept (cost ~x H)")
     ap.add_argument("--smooth", type=float, default=P.default_config().smooth_sigma,
                     help="Gaussian sigma (frames) on each estimate before tracking (0 = off)")
+    ap.add_argument("--depth-smooth", type=float, default=P.default_config().depth_sigma,
+                    help="Gaussian sigma (frames) on the estimate's distance from the camera alone (0 = off)")
     ap.add_argument("--reset-distance", type=float, default=P.default_config().fail_distance,
                     help="m, mean body distance at which a frame fails and the humanoid is re-initialised")
     ap.add_argument("--no-blend-seams", action="store_true",
@@ -311,6 +313,8 @@ def main(argv=None) -> int:
             raise ValueError(f"--hypotheses must be >= 1, got {a.hypotheses}")
         if a.smooth < 0:
             raise ValueError(f"--smooth must be >= 0, got {a.smooth}")
+        if a.depth_smooth < 0:
+            raise ValueError(f"--depth-smooth must be >= 0, got {a.depth_smooth}")
         if a.ease_resets < 0:
             raise ValueError(f"--ease-resets must be >= 0 (frames), got {a.ease_resets}")
         if a.foot_lock_blend < 0:
@@ -350,6 +354,7 @@ def main(argv=None) -> int:
             cfg = P.default_config().copy_and_resolve_references()
             cfg.mode, cfg.num_steps, cfg.physics_steps = mode, a.steps, a.physics_steps
             cfg.hypotheses, cfg.smooth_sigma, cfg.fail_distance = a.hypotheses, a.smooth, a.reset_distance
+            cfg.depth_sigma = a.depth_smooth
             cfg.physics, cfg.blend_seams, cfg.ease_frames = engine, not a.no_blend_seams, a.ease_resets
             cfg.ease_side, cfg.foot_lock, cfg.foot_lock_blend = a.ease_side, a.foot_lock, a.foot_lock_blend
             results[mode] = evaluate_mode(models, params, clips, cfg, a.batch, a.seed, mesh=mesh,
@@ -366,7 +371,8 @@ def main(argv=None) -> int:
                       "estimated from the clip (capture.world.estimate_floor)") if a.dataset == "bank"
                      else "dataset cameras",  # fmt: skip
            "helper_forces": "none", "physics": engine, "steps": a.steps, "physics_steps": a.physics_steps,
-           "hypotheses": a.hypotheses, "smooth_sigma": a.smooth, "reset_distance_m": a.reset_distance,
+           "hypotheses": a.hypotheses, "smooth_sigma": a.smooth, "depth_sigma": a.depth_smooth,
+           "reset_distance_m": a.reset_distance,
            "blend_seams": not a.no_blend_seams, "ease_frames": a.ease_resets, "ease_side": a.ease_side,
            "foot_lock": a.foot_lock, "foot_lock_blend": a.foot_lock_blend,
            "end_padding": a.end_padding, "mujoco_warnings": dict(warned),

@@ -175,6 +175,8 @@ def run(args, log=print) -> dict:
     cfg.hypotheses, cfg.physics = args.hypotheses, args.physics
     if args.smooth is not None:
         cfg.smooth_sigma = args.smooth
+    if args.depth_smooth is not None:
+        cfg.depth_sigma = args.depth_smooth
     if args.reset_distance is not None:
         cfg.fail_distance = args.reset_distance
     cfg.blend_seams = not args.no_blend_seams
@@ -415,6 +417,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--smooth", type=float, default=None,
                     help="Gaussian sigma (frames) of the filter on each estimate before tracking "
                          "(0 = off; default: the capture config's smooth_sigma)")
+    ap.add_argument("--depth-smooth", type=float, default=None,
+                    help="Gaussian sigma (frames) on the estimate's distance from the camera alone, after --smooth "
+                         "(0 = off; default: the capture config's depth_sigma)")
     ap.add_argument("--reset-distance", type=float, default=None,
                     help="m, mean body distance to the estimate at which a frame fails and the humanoid is "
                          "re-initialised there (default: the capture config's fail_distance)")
@@ -472,6 +477,8 @@ def main(argv=None) -> int:
             raise InputError(f"--hypotheses must be >= 1, got {args.hypotheses}")
         if args.smooth is not None and args.smooth < 0:
             raise InputError(f"--smooth must be >= 0, got {args.smooth}")
+        if args.depth_smooth is not None and args.depth_smooth < 0:
+            raise InputError(f"--depth-smooth must be >= 0, got {args.depth_smooth}")
         if args.foot_lock_blend is not None and args.foot_lock_blend < 0:
             raise InputError(f"--foot-lock-blend must be >= 0 (frames), got {args.foot_lock_blend}")
         if args.ease_resets is not None and args.ease_resets < 0:

@@ -382,6 +382,31 @@ def test_smooth_motion_keeps_constants_and_lines_and_damps_jitter():
         P.gaussian_kernel(0.0)
 
 
+def test_smooth_depth_filters_the_distance_along_the_ray_and_nothing_else():
+    T = 40
+    rng = np.random.default_rng(1)
+    rot6d = rng.normal(size=(2, T, dn.MOTION_DIM - 3)).astype(np.float32)
+    ray = np.array([0.3, -0.2, 1.0], np.float32)
+    ray /= np.linalg.norm(ray)
+    dist = 6.0 + 0.3 * rng.choice([-1.0, 1.0], size=(2, T, 1)).astype(np.float32)  # a depth that jumps
+    x = jnp.asarray(np.concatenate([rot6d, dist * ray], -1))
+    y = np.asarray(P.smooth_depth(x, 3.0))
+    np.testing.assert_array_equal(y[..., :-3], rot6d)  # the rotations are untouched
+    t = y[..., -3:]
+    d = np.linalg.norm(t, axis=-1)
+    np.testing.assert_allclose(t / d[..., None], np.broadcast_to(ray, t.shape), atol=1e-5)  # projects as before
+    assert np.abs(np.diff(d, axis=1)).mean() < 0.3 * np.abs(np.diff(dist[..., 0], axis=1)).mean()
+    assert abs(d.mean() - dist.mean()) < 0.05
+    # a constant distance is kept, on any ray; sigma 0 is the motion itself; the frame axis is the one given
+    walk = np.concatenate([rot6d, np.stack([np.linspace(-1, 1, T), np.zeros(T), 5 * np.ones(T)], -1)[None]
+                           .repeat(2, 0).astype(np.float32)], -1)  # fmt: skip
+    walk[..., -3:] *= (5.0 / np.linalg.norm(walk[..., -3:], axis=-1))[..., None]
+    np.testing.assert_allclose(np.asarray(P.smooth_depth(jnp.asarray(walk), 3.0)), walk, atol=1e-5)
+    assert P.smooth_depth(x, 0) is x
+    np.testing.assert_allclose(np.asarray(P.smooth_depth(jnp.swapaxes(x, 0, 1), 3.0, axis=0)),
+                               np.swapaxes(y, 0, 1), atol=1e-6)  # fmt: skip
+
+
 def test_seam_blend_starts_on_the_previous_window_and_fades_to_its_own():
     rng = np.random.default_rng(0)
     W, V, D = 48, 16, dn.MOTION_DIM
@@ -801,6 +826,8 @@ def test_infer_cli_errors(tmp_path, capsys):
     assert "--hypotheses" in capsys.readouterr().err
     assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--smooth", "-1"]) == 2
     assert "--smooth" in capsys.readouterr().err
+    assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--depth-smooth", "-1"]) == 2
+    assert "--depth-smooth must be >= 0" in capsys.readouterr().err
     assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--reset-distance", "0"]) == 2
     assert "--reset-distance must be > 0" in capsys.readouterr().err
     assert infer.main(["--video", DEMO, "--out", str(tmp_path), "--ease-resets", "-1"]) == 2
@@ -884,6 +911,8 @@ def test_evaluate_cli_errors(capsys):
     assert "--hypotheses" in capsys.readouterr().err
     assert evaluate.main(["--smooth", "-1"]) == 2
     assert "--smooth" in capsys.readouterr().err
+    assert evaluate.main(["--depth-smooth", "-1"]) == 2
+    assert "--depth-smooth must be >= 0" in capsys.readouterr().err
     assert evaluate.main(["--reset-distance", "-0.1"]) == 2
     assert "--reset-distance must be > 0" in capsys.readouterr().err
     assert evaluate.main(["--ease-resets", "-2"]) == 2

@@ -130,6 +130,12 @@ def default_config() -> ml_collections.ConfigDict:
     # the estimate jitter from frame to frame; the policy tracks what it is
     # given, jitter included (see ``smooth_motion``).
     c.smooth_sigma = 1.5  # measured: experiments/results/smooth_reference.json
+    # Gaussian sigma (frames) of a further filter on the root's distance from the camera
+    # alone, along its ray (``smooth_depth``; 0 = off). A monocular estimate's depth is
+    # its noisiest part: on the demo clip the estimate's pelvis steps 0.2-0.4 m along the
+    # camera axis from one frame to the next, and the humanoid, following with momentum,
+    # fails there. The ray (where the root projects) is left as smooth_sigma has it.
+    c.depth_sigma = 0.0
     # H hypotheses per window, best kept (see module doc); cost grows ~H times.
     c.hypotheses = 1
     # Cross-fade each window's estimate, over the frames it shares with the previous
@@ -280,6 +286,26 @@ def smooth_motion(x: jax.Array, sigma: float, axis: int = -2) -> jax.Array:
     return jnp.moveaxis(y, 0, axis)
 
 
+def smooth_depth(x: jax.Array, sigma: float, axis: int = -2) -> jax.Array:
+    """Camera-frame motion x [..., T, 147] with its root's distance from the camera filtered (sigma frames).
+
+    The root position t (the last 3 numbers of a frame, camera frame) is
+    split into its distance |t| and its direction t / |t|; only the distance
+    is filtered over frames (Gaussian of ``sigma``, edge frames extended as
+    in ``smooth_motion``), so the root still projects where it did and the
+    joint rotations are unchanged. sigma 0: x itself.
+    """
+    if sigma == 0:
+        return x
+    x = jnp.moveaxis(x, axis, -2)
+    t = x[..., feat.MOTION_ROT_DIM:]
+    dist = jnp.linalg.norm(t, axis=-1, keepdims=True)
+    d_s = smooth_motion(dist, sigma, axis=-2)
+    t = t * (d_s / jnp.maximum(dist, 1e-6))
+    y = jnp.concatenate([x[..., : feat.MOTION_ROT_DIM], t], axis=-1)
+    return jnp.moveaxis(y, -2, axis)
+
+
 def seam_weights(overlap: int) -> np.ndarray:
     """[overlap] weights of the previous window's estimate: a half cosine from 1 down towards 0."""
     t = np.arange(overlap, dtype=np.float32)
@@ -427,6 +453,9 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
     sigma_ref = float(c.smooth_sigma)
     if sigma_ref < 0:
         raise ValueError(f"smooth_sigma must be >= 0, got {sigma_ref}")
+    sigma_depth = float(c.depth_sigma)
+    if sigma_depth < 0:
+        raise ValueError(f"depth_sigma must be >= 0, got {sigma_depth}")
 
     blend = bool(c.blend_seams)
 
@@ -447,7 +476,8 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
         joined = (lambda x: seam_blend(x, tail, on)) if blend else (lambda x: x)
 
         def physics_fn(x):
-            root, r6 = jax.vmap(feat.motion_from_camera)(smooth_motion(joined(x), sigma_ref), camera)
+            root, r6 = jax.vmap(feat.motion_from_camera)(
+                smooth_depth(smooth_motion(joined(x), sigma_ref), sigma_depth), camera)
             rm = rot.rot6d_to_matrix(r6)
             ref = jax.vmap(lambda r, t: reflib.reference_from_motion(spec, r, t, fps, offsets, ground))(rm, root)
             tr, nxt = jax.vmap(track, in_axes=(None, 0, 0))(params["policy"], ref, start)
