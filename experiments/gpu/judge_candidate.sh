@@ -17,6 +17,9 @@
 # 5. the tracking of 1. with the push recipe's shoves (physics.evaluate --push 0.0333,
 #    0.2-0.6 m/s): whether a policy recovers from being knocked off its reference
 #    (the 330.1 M policy: training clips 88.3 -> 58.4 frames; docs/MEASUREMENTS.md, "Pushes").
+# SKIP_TRACKING=1 leaves out 1., 2. and 5. (they do not depend on the capture's settings): the
+# capture side alone, for re-judging candidates after a capture default changed (2026-12-24,
+# the depth filter: docs/MEASUREMENTS.md, "The hard-clip arm, re-judged with the depth filter").
 # Each step writes its JSON into OUTDIR. Run the shipped policy through the
 # same script on the same machine for the other side of the A/B (results move
 # across CPUs: docs/MEASUREMENTS.md, "make demo on another CPU"), then
@@ -35,7 +38,7 @@ SEEDS=${3:-0 1 2 3}
 export XLA_FLAGS=${XLA_FLAGS:---xla_cpu_enable_concurrency_optimized_scheduler=false} PYTHONUNBUFFERED=1
 PY=${PY:-python}
 mkdir -p "$OUT"
-for V in 1 0.8 1.25; do
+for V in $([ -n "${SKIP_TRACKING:-}" ] || echo 1 0.8 1.25); do
   echo "== tracking, MuJoCo C, speed $V ($(date -u +%H:%M:%S))"
   $PY -m mjxmocap.physics.evaluate --policy "$P" --splits train,heldout --max-frames 300 --physics mujoco_c \
     --speed $V --out "$OUT/policy_eval_mujoco_c_speed$V.json" | tail -4
@@ -65,7 +68,9 @@ if [ -f demo_out/detections.npz ]; then
 else
   echo "(no demo_out/detections.npz: run make demo once for the demo-clip rows)"
 fi
-echo "== tracking with shoves, MuJoCo C ($(date -u +%H:%M:%S))"
-$PY -m mjxmocap.physics.evaluate --policy "$P" --splits train,heldout --max-frames 300 --physics mujoco_c \
-  --push 0.0333 --push-speed 0.2,0.6 --out "$OUT/policy_eval_mujoco_c_push.json" | tail -4
+if [ -z "${SKIP_TRACKING:-}" ]; then
+  echo "== tracking with shoves, MuJoCo C ($(date -u +%H:%M:%S))"
+  $PY -m mjxmocap.physics.evaluate --policy "$P" --splits train,heldout --max-frames 300 --physics mujoco_c \
+    --push 0.0333 --push-speed 0.2,0.6 --out "$OUT/policy_eval_mujoco_c_push.json" | tail -4
+fi
 echo "done ($(date -u +%H:%M:%S))"

@@ -12,7 +12,9 @@ frames apart) and each clip of the batch, in one XLA program:
 3. reverse diffusion from a VAE sample, K = ``num_steps`` x0-predicting
    steps (``models.denoiser``); the first K - s steps are kinematic;
 4. at the last s = ``physics_steps`` steps: the current x0 is filtered over
-   the window's frames (``smooth_motion``, ``config.smooth_sigma``),
+   the window's frames (``smooth_motion``, ``config.smooth_sigma``), its
+   root's distance from the camera further (``smooth_depth``,
+   ``config.depth_sigma``: a monocular depth is the noisiest part), then
    converted from the camera to the world frame (floor z = 0, gravity -z), turned into a
    tracking reference (``reference_from_motion``), simulated humanoids
    (``config.physics``) are reset on it and the tracking policy drives them
@@ -135,7 +137,11 @@ def default_config() -> ml_collections.ConfigDict:
     # its noisiest part: on the demo clip the estimate's pelvis steps 0.2-0.4 m along the
     # camera axis from one frame to the next, and the humanoid, following with momentum,
     # fails there. The ray (where the root projects) is left as smooth_sigma has it.
-    c.depth_sigma = 0.0
+    # 6 frames, measured against 0 and 3 (experiments/results/depth_filter*.json): on the
+    # demo clip's calibrated run foot sliding 26.2 -> 20.7 mm and failures per capture
+    # 8.25 -> 5.25 over 8 seeds (lower sliding on 8 of 8); on the bank clips over 4 seeds
+    # e_s 27.6 -> 25.0 mm and sliding 21.5 -> 16.8 mm, the pose errors even.
+    c.depth_sigma = 6.0
     # H hypotheses per window, best kept (see module doc); cost grows ~H times.
     c.hypotheses = 1
     # Cross-fade each window's estimate, over the frames it shares with the previous
