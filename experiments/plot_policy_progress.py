@@ -107,6 +107,19 @@ def train_vs_heldout(results_dir: str, pattern: str = "policy_eval*.json", per_s
     return _first_per_step(out) if per_step else sorted(out, key=lambda r: (r["steps_m"], r["file"]))
 
 
+def promote_shipped(meta: dict, splits: list[dict], branches: list[dict]) -> tuple[list[dict], list[dict]]:
+    """Candidates that were shipped later go on the shipped line: (splits, branches) with them moved.
+
+    A candidate's tracking file keeps its judge's name (a training config may read it), so which
+    one was shipped is what the shipped policy's JSON says: the files it lists under
+    ``scores.mujoco_c_300_frames``. Other steps already on the line keep their own file."""
+    named = {os.path.basename(p) for p in (meta.get("scores") or {}).get("mujoco_c_300_frames", [])}
+    on_line = {r["steps_m"] for r in splits}
+    moved = [r for r in branches if r["file"] in named and r["steps_m"] not in on_line]
+    rest = [r for r in branches if r not in moved]
+    return sorted(splits + moved, key=lambda r: r["steps_m"]), rest
+
+
 def _finish(ax, ylabel: str, title: str) -> None:
     """Env steps along x, the y axis from 0, a grid and the legend: the right-hand panels' frame."""
     ax.set_xlabel("env steps (M)")
@@ -174,6 +187,7 @@ def main(argv=None) -> int:
     evals = heldout_evaluations(a.results)
     splits = train_vs_heldout(a.results)
     branches = train_vs_heldout(a.results, BRANCH_GLOB, per_step=False)
+    splits, branches = promote_shipped(meta, splits, branches)
     plot(meta, evals, a.out, splits, branches)
     for r in evals:
         cells = [f"{k} {r[k][1]:6.1f} mm" + (f" / {r[k][0]:5.1f} frames" if r[k][0] is not None else "")

@@ -90,6 +90,13 @@ def test_train_vs_heldout_needs_both_splits_with_frames(tmp_path):
     assert len(ppp.train_vs_heldout(str(tmp_path), ppp.BRANCH_GLOB)) == 1
     cands = ppp.train_vs_heldout(str(tmp_path), ppp.BRANCH_GLOB, per_step=False)
     assert [(r["steps_m"], r["train_clean"]) for r in cands] == [(25.0, 80.0), (25.0, 85.0)]
+    # a candidate shipped later: the shipped policy's JSON names its file, so it joins the line
+    shipped = "experiments/results/policy_speeds_root_25.0M_eval_mujoco_c_speed1.json"
+    meta = {"scores": {"mujoco_c_300_frames": [shipped]}}
+    line, rest = ppp.promote_shipped(meta, rows, cands)
+    assert [(r["steps_m"], r["train_clean"]) for r in line] == [(10.0, 60.0), (20.0, 70.0), (25.0, 85.0)]
+    assert [(r["steps_m"], r["train_clean"]) for r in rest] == [(25.0, 80.0)]
+    assert ppp.promote_shipped({}, rows, cands) == (rows, cands)
     meta = {"history": [{"step": 2_000_000, "episode/length": 40.0, "episode/mean_err": 6.0}]}
     out = tmp_path / "p.png"
     ppp.plot(meta, ppp.heldout_evaluations(str(tmp_path)), str(out), rows, cands)

@@ -11,7 +11,8 @@
 #    from the detections in demo_out/detections.npz (make demo writes them); CALIB_SEEDS (default
 #    none) adds seeds of the calibrated run alone: one policy's demo sliding spreads 21-34 mm over
 #    seeds, so 4 seeds tell a 10 % difference only roughly (docs/MEASUREMENTS.md, "The discount A/B").
-#    The shipped policy's seeds 4-11 are in runs/fresh_shipped330 on the dev machine: compare_judged
+#    runs/ is git-ignored and goes with a new checkout, so judge the shipped policy on the machine first
+#    (SKIP_TRACKING=1 when only the capture side is wanted; its tracking files are in experiments/results): compare_judged
 #    on two such folders compares the seeds both hold; judged_table gives folders whose baseline
 #    holds other seeds a table of their own;
 # 5. the tracking of 1. with the push recipe's shoves (physics.evaluate --push 0.0333,
