@@ -137,10 +137,11 @@ def default_config() -> ml_collections.ConfigDict:
     # its noisiest part: on the demo clip the estimate's pelvis steps 0.2-0.4 m along the
     # camera axis from one frame to the next, and the humanoid, following with momentum,
     # fails there. The ray (where the root projects) is left as smooth_sigma has it.
-    # 6 frames, measured against 0 and 3 (experiments/results/depth_filter*.json): on the
+    # 6 frames, measured against 0, 3 and 10 (experiments/results/depth_filter*.json): on the
     # demo clip's calibrated run foot sliding 26.2 -> 20.7 mm and failures per capture
     # 8.25 -> 5.25 over 8 seeds (lower sliding on 8 of 8); on the bank clips over 4 seeds
-    # e_s 27.6 -> 25.0 mm and sliding 21.5 -> 16.8 mm, the pose errors even.
+    # e_s 27.6 -> 25.0 mm and sliding 21.5 -> 16.8 mm, the pose errors even. 10 frames:
+    # worse on the bank clips (MPJPE +1.6 mm, sliding +1.2 mm) and with more resets on the demo.
     c.depth_sigma = 6.0
     # H hypotheses per window, best kept (see module doc); cost grows ~H times.
     c.hypotheses = 1
