@@ -40,6 +40,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import shutil  # noqa: E402
 import sys  # noqa: E402
+import time  # noqa: E402
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -59,11 +60,6 @@ DEMO_VIDEO = os.path.join(P.REPO, "assets", "video", "sports2d_demo.mp4")
 DEMO_CALIB = os.path.join(P.REPO, "assets", "video", "sports2d_demo_calib.toml")
 
 
-def reference_filter(x, smooth_sigma: float, depth_sigma: float):
-    """The capture's filter of an estimate before it becomes a reference (``pipeline.physics_fn``)."""
-    return P.smooth_depth(P.smooth_motion(x, smooth_sigma), depth_sigma)
-
-
 def kinematic_windows(depth_sigmas, stride: int = 24, batch: int = 64, seed: int = 7) -> dict:
     ctx = H.heldout_windows(stride, batch)
     off = ctx.off
@@ -75,7 +71,7 @@ def kinematic_windows(depth_sigmas, stride: int = 24, batch: int = 64, seed: int
         dg = jnp.linalg.norm(x_gt[..., feat.MOTION_ROT_DIM:], axis=-1)
         rows = []
         for d in depth_sigmas:
-            xf = reference_filter(x, sig, d)
+            xf = P.reference_filter(x, sig, d)
             jp, _ = feat.camera_joints(xf, off)
             dp = jnp.linalg.norm(xf[..., feat.MOTION_ROT_DIM:], axis=-1)
             rows.append((mt.mpjpe(jp, jg), mt.pa_mpjpe(jp, jg), mt.speed_error(jp, jg)[0],
@@ -166,8 +162,6 @@ def main(argv=None) -> int:
     if a.detections and not os.path.isfile(a.detections):
         print(f"error: no detections file {a.detections!r}", file=sys.stderr)
         return 2
-    import time
-
     t0 = time.time()
     if a.demo_only:
         if not os.path.exists(a.out):

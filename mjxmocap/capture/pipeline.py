@@ -313,6 +313,12 @@ def smooth_depth(x: jax.Array, sigma: float, axis: int = -2) -> jax.Array:
     return jnp.moveaxis(y, -2, axis)
 
 
+def reference_filter(x: jax.Array, smooth_sigma: float, depth_sigma: float, axis: int = -2) -> jax.Array:
+    """An estimate as the capture filters it before it becomes a tracking reference: ``smooth_motion``, then
+    ``smooth_depth``."""
+    return smooth_depth(smooth_motion(x, smooth_sigma, axis=axis), depth_sigma, axis=axis)
+
+
 def seam_weights(overlap: int) -> np.ndarray:
     """[overlap] weights of the previous window's estimate: a half cosine from 1 down towards 0."""
     t = np.arange(overlap, dtype=np.float32)
@@ -483,8 +489,7 @@ def make_capture(models: Models, config: ml_collections.ConfigDict | None = None
         joined = (lambda x: seam_blend(x, tail, on)) if blend else (lambda x: x)
 
         def physics_fn(x):
-            root, r6 = jax.vmap(feat.motion_from_camera)(
-                smooth_depth(smooth_motion(joined(x), sigma_ref), sigma_depth), camera)
+            root, r6 = jax.vmap(feat.motion_from_camera)(reference_filter(joined(x), sigma_ref, sigma_depth), camera)
             rm = rot.rot6d_to_matrix(r6)
             ref = jax.vmap(lambda r, t: reflib.reference_from_motion(spec, r, t, fps, offsets, ground))(rm, root)
             tr, nxt = jax.vmap(track, in_axes=(None, 0, 0))(params["policy"], ref, start)
