@@ -18,7 +18,13 @@
 # 5. the tracking of 1. with the push recipe's shoves (physics.evaluate --push 0.0333,
 #    0.2-0.6 m/s): whether a policy recovers from being knocked off its reference
 #    (the 330.1 M policy: training clips 88.3 -> 58.4 frames; docs/MEASUREMENTS.md, "Pushes").
-# SKIP_TRACKING=1 leaves out 1., 2. and 5. (they do not depend on the capture's settings): the
+# 6. the policy started every 30 frames of every clip (experiments.failure_points, MuJoCo C, clean,
+#    150 frames from each start, 1-2 min): 116 held-out starts instead of 8 clips, so
+#    `python -m experiments.failure_points --compare SHIPPED/failure_points.json OUTDIR/failure_points.json`
+#    tells policies apart that the 1 / 8 of 1. cannot (the 379.0 M policy held its held-out starts 1.10x
+#    as long as the 330.1 M one, longer on 66 and shorter on 33, sign test p = 0.001;
+#    docs/MEASUREMENTS.md, "Where in a clip the policy loses it").
+# SKIP_TRACKING=1 leaves out 1., 2., 5. and 6. (they do not depend on the capture's settings): the
 # capture side alone, for re-judging candidates after a capture default changed (2026-12-24,
 # the depth filter: docs/MEASUREMENTS.md, "The hard-clip arm, re-judged with the depth filter").
 # Each step writes its JSON into OUTDIR. Run the shipped policy through the
@@ -73,5 +79,7 @@ if [ -z "${SKIP_TRACKING:-}" ]; then
   echo "== tracking with shoves, MuJoCo C ($(date -u +%H:%M:%S))"
   $PY -m mjxmocap.physics.evaluate --policy "$P" --splits train,heldout --max-frames 300 --physics mujoco_c \
     --push 0.0333 --push-speed 0.2,0.6 --out "$OUT/policy_eval_mujoco_c_push.json" | tail -4
+  echo "== failure points, MuJoCo C ($(date -u +%H:%M:%S))"
+  $PY -m experiments.failure_points --policy "$P" --no-plot --out "$OUT/failure_points.json" | grep -E "starts"
 fi
 echo "done ($(date -u +%H:%M:%S))"
