@@ -4,6 +4,7 @@
         [--splits heldout,train] [--stride 30] [--window 150] [--physics mujoco_c|mjx]
         [--out experiments/results/failure_points.json]
     python -m experiments.failure_points --compare BASE.json CANDIDATE.json [--out JSON]
+    python -m experiments.failure_points --trend RESULT.json ... [--out JSON]   (+ a .png beside it)
 
 ``physics.evaluate`` starts every clip at its first frame, so a clip lost at
 frame 83 says nothing about frames 84 on. Here the deterministic policy
@@ -32,7 +33,9 @@ C is the default engine (same model, ~12x faster than MJX on a CPU).
 window): how many starts the candidate holds longer, shorter or as long,
 the ratio of frames held, and a two-sided sign test. With about 116
 held-out starts instead of 8 held-out clips it tells policies apart that
-``physics.evaluate``'s 1 / 8 cannot.
+``physics.evaluate``'s 1 / 8 cannot. ``--trend`` puts several results
+(one policy's checkpoints) in one small table by env steps, with a
+picture of frames held against steps.
 """
 
 from __future__ import annotations
@@ -220,6 +223,51 @@ def compare(base: dict, cand: dict) -> dict:
     return out
 
 
+def trend(results: list[tuple[str, dict]]) -> list[dict]:
+    """(name, failure_points result) of several policies -> one row each, sorted by env steps:
+    {name, policy, policy_env_steps, splits: {split: {starts, starts_failing, mean_frames_held}}}.
+    ValueError when they differ in stride or window, or one lacks its env steps."""
+    if not results:
+        raise ValueError("--trend needs at least one result file")
+    first = results[0][1]
+    rows = []
+    for name, r in results:
+        for k in ("stride_frames", "window_frames"):
+            if r.get(k) != first.get(k):
+                raise ValueError(f"{name}: {k} {r.get(k)} differs from {results[0][0]}'s {first.get(k)}")
+        if r.get("policy_env_steps") is None:
+            raise ValueError(f"{name}: the result names no env steps (policy_env_steps)")
+        rows.append({"name": name, "policy": r.get("policy"), "policy_env_steps": int(r["policy_env_steps"]),
+                     "splits": {sp: {"starts": v["starts"], "starts_failing": v["starts_failing"],
+                                     "mean_frames_held": v["mean_frames_held"]}
+                                for sp, v in r["splits"].items()}})  # fmt: skip
+    return sorted(rows, key=lambda x: x["policy_env_steps"])
+
+
+def _plot_trend(path: str, rows: list[dict], window: int) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    for split, color in (("train", "tab:blue"), ("heldout", "tab:red")):
+        pts = [
+            (r["policy_env_steps"] / 1e6, r["splits"][split]["mean_frames_held"]) for r in rows if split in r["splits"]
+        ]
+        if pts:
+            x, y = zip(*pts, strict=True)
+            ax.plot(x, y, "o-", color=color, label=f"{split} starts")
+    ax.set_xlabel("policy env steps (M)")
+    ax.set_ylabel(f"frames held of {window - 1}, mean over starts")
+    ax.set_title("A start every 30 frames of every clip: how long the policy holds on", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=72)
+    plt.close(fig)
+
+
 def _plot(path: str, split: str, clips: list[dict], fps: float) -> None:
     import matplotlib
 
@@ -339,6 +387,7 @@ def main(argv=None) -> int:
         metavar=("BASE", "CANDIDATE"),
         help="pair two results of this script start by start instead of running",
     )
+    ap.add_argument("--trend", nargs="+", metavar="RESULT", help="tabulate results of this script by env steps")
     ap.add_argument("--out", default=None, help=f"default {os.path.relpath(OUT, ev.REPO)} (none with --compare)")
     a = ap.parse_args(argv)
     args = argv if argv is not None else sys.argv[1:]
@@ -363,6 +412,30 @@ def main(argv=None) -> int:
         if a.out:
             dump_json(a.out, {"base": a.compare[0], "candidate": a.compare[1], "splits": res,
                               "command": " ".join(["python -m experiments.failure_points", *args])})  # fmt: skip
+            print("wrote", a.out)
+        return 0
+    if a.trend:
+        try:
+            runs = []
+            for path in a.trend:
+                with open(path) as f:
+                    runs.append((os.path.relpath(path, ev.REPO), json.load(f)))
+            rows = trend(runs)
+        except (OSError, json.JSONDecodeError, KeyError, TypeError) as e:
+            print(f"error: cannot read the results {a.trend}: {e!r}", file=sys.stderr)
+            return 2
+        except ValueError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        for r in rows:
+            print(f"{r['policy_env_steps'] / 1e6:7.1f} M  " + "  ".join(
+                f"{sp}: {v['starts_failing']}/{v['starts']} fail, held {v['mean_frames_held']:.1f}"
+                for sp, v in r["splits"].items()))  # fmt: skip
+        if a.out:
+            window = int(runs[0][1]["window_frames"])
+            dump_json(a.out, {"rows": rows, "stride_frames": runs[0][1]["stride_frames"], "window_frames": window,
+                              "command": " ".join(["python -m experiments.failure_points", *args])})  # fmt: skip
+            _plot_trend(os.path.splitext(a.out)[0] + ".png", rows, window)
             print("wrote", a.out)
         return 0
     a.out = a.out or OUT

@@ -99,3 +99,30 @@ def test_sign_test_and_the_start_by_start_comparison(tmp_path, capsys):
     assert json.loads((tmp_path / "c.json").read_text())["splits"]["heldout"]["longer"] == 2
     assert fp.main(["--compare", str(a), str(tmp_path / "missing.json")]) == 2
     assert "cannot compare" in capsys.readouterr().err
+
+
+def test_trend_sorts_checkpoints_by_steps_and_draws_them(tmp_path, capsys):
+    def res(steps, held, stride=30):
+        r = _result(held, stride=stride)
+        r["policy_env_steps"] = steps
+        r["splits"]["heldout"].update(starts=len(held), starts_failing=1, mean_frames_held=float(np.mean(held)))
+        return r
+
+    rows = fp.trend([("b", res(200e6, [20, 40])), ("a", res(100e6, [10, 20]))])
+    assert [r["name"] for r in rows] == ["a", "b"] and rows[1]["splits"]["heldout"]["mean_frames_held"] == 30.0
+    with pytest.raises(ValueError, match="stride_frames"):
+        fp.trend([("a", res(1, [1])), ("b", res(2, [1], stride=15))])
+    no_steps = res(1, [1])
+    no_steps["policy_env_steps"] = None
+    with pytest.raises(ValueError, match="no env steps"):
+        fp.trend([("a", no_steps)])
+    paths = []
+    for i, r in enumerate([res(300e6, [30]), res(100e6, [10])]):
+        paths.append(tmp_path / f"r{i}.json")
+        paths[-1].write_text(json.dumps(r))
+    out = tmp_path / "trend.json"
+    assert fp.main(["--trend", *map(str, paths), "--out", str(out)]) == 0
+    got = json.loads(out.read_text())
+    assert [r["policy_env_steps"] for r in got["rows"]] == [100_000_000, 300_000_000]
+    assert (tmp_path / "trend.png").stat().st_size > 1000
+    assert "100.0 M" in capsys.readouterr().out
