@@ -380,6 +380,27 @@ def test_weighted_resets_start_in_clips_by_weight_times_length(standing_env):
     assert np.asarray(ref.clip_of_frame)[frame].tolist() == clip.tolist()
 
 
+def test_frame_weighted_resets_start_where_the_weights_are(standing_env):
+    env = standing_env
+    ref = reflib.build_reference(env.spec, [reflib.standing_clip(n) for n in (30, 60)])
+    fw = np.zeros(90)
+    fw[40:50] = 1.0  # clip 1, its frames 10-19
+    fw[5] = 3.0  # clip 0, frame 5
+    p = envlib.reset_frame_probs(ref, fw)
+    np.testing.assert_allclose([p[5], p[40:50].sum()], [3 / 13, 10 / 13])
+    np.testing.assert_allclose(envlib.reset_frame_probs(ref, fw, [0.0, 1.0])[40:50].sum(), 1.0)  # times clip weights
+    for bad in (np.ones(89), -fw, np.zeros(90)):
+        with pytest.raises(ValueError, match="frame_weights"):
+            envlib.reset_frame_probs(ref, bad)
+    cfg = env.cfg.copy_and_resolve_references()
+    cfg.physics = "mujoco_c"  # the cheaper compile; the reset does not step
+    weighted = envlib.TrackingEnv(ref, cfg, env.spec, frame_weights=fw)
+    s = jax.jit(jax.vmap(weighted.reset))(jax.random.split(jax.random.PRNGKey(0), 400))
+    frame, clip = np.asarray(s.info["frame"]), np.asarray(s.info["clip"])
+    assert set(frame.tolist()) <= {5, *range(40, 50)} and 0.15 < (frame == 5).mean() < 0.32
+    assert np.asarray(ref.clip_of_frame)[frame].tolist() == clip.tolist()
+
+
 def test_layout_reference_has_a_real_references_layout(standing_env):
     # the capture's tracker sizes its env on layout_reference and swaps in its own reference
     env = standing_env

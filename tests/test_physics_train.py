@@ -147,6 +147,44 @@ def test_hard_clip_weights_follow_the_lost_share_and_copies_share_their_clip(tmp
         train.check_hard_clips(cfg)
 
 
+def test_hard_frame_weights_mark_the_second_before_each_failure_on_every_copy(tmp_path):
+    result = {"splits": {"train": {"clips": [
+        {"clip": "walk", "frames": 100, "failure_frame": [50, -1, 52]},
+        {"clip": "run", "frames": 40, "failure_frame": []},
+    ]}}}  # fmt: skip
+    infos = [{"name": "walk"}, {"name": "walk@mirrored"}, {"name": "walk@x1.25", "speed": 1.25}, {"name": "run"}]
+    w = train.hard_frame_weights(infos, [100, 100, 80, 40], result, "train", lead_frames=10, boost=2.0)
+    assert [len(x) for x in w] == [100, 100, 80, 40]
+    hot = np.nonzero(w[0] > 1)[0]
+    assert hot.tolist() == list(range(40, 53)) and set(w[0][hot]) == {3.0}  # 10 frames before 50 .. 52
+    np.testing.assert_array_equal(w[1], w[0])  # the mirror shares its clip's frames
+    hot125 = np.nonzero(w[2] > 1)[0]  # frame k shows frame 1.25 k: 40 <= 1.25 k <= 52
+    assert hot125.tolist() == [32, 33, 34, 35, 36, 37, 38, 39, 40, 41]
+    assert np.all(w[3] == 1.0)
+    with pytest.raises(ValueError, match="has no clip"):
+        train.hard_frame_weights([{"name": "jog"}], [10], result)
+    with pytest.raises(ValueError, match="do not fit"):
+        train.hard_frame_weights([{"name": "run"}], [41], result)
+    with pytest.raises(ValueError, match="no split 'heldout'"):
+        train.hard_frame_weights(infos, [100, 100, 80, 40], result, "heldout")
+    with pytest.raises(ValueError, match="boost >= 0"):
+        train.hard_frame_weights(infos, [100, 100, 80, 40], result, boost=-1.0)
+    with pytest.raises(ValueError, match="not an experiments.failure_points result"):
+        train.hard_frame_weights(infos, [100], {"splits": {"train": {"clips": [{"clip": "walk"}]}}})
+    cfg = train.default_config().copy_and_resolve_references()
+    assert cfg.data.hard_frames.eval == "" and train.load_hard_frame_weights(cfg, infos, [100] * 4) is None
+    cfg.data.hard_frames.eval, cfg.data.hard_frames.boost = str(tmp_path / "fp.json"), 1.0
+    with pytest.raises(ValueError, match="cannot read"):
+        train.check_hard_clips(cfg)
+    (tmp_path / "fp.json").write_text(json.dumps(result))
+    train.check_hard_clips(cfg)
+    got = train.load_hard_frame_weights(cfg, infos, [100, 100, 80, 40])
+    assert got.shape == (320,) and got.max() == 2.0 and (got > 1).sum() == 33 + 33 + 26  # lead 1 s = 30 frames
+    config = str(Path(__file__).parent.parent / "experiments" / "train_policy_cpu.py")
+    cli = ["--config", config, "--out", str(tmp_path / "run"), "--set", f"data.hard_frames.eval={tmp_path / 'x.json'}"]
+    assert train.main(cli) == 2  # refused before any clip loads
+
+
 def test_adaptive_kl_moves_the_learning_rate_and_fixed_keeps_it(tmp_path):
     # Brax's adaptive-KL rule: a KL far under desired_kl / 2 raises the rate to
     # lr_max, one far over 2 x desired_kl lowers it to lr_min; "fixed" keeps it.
@@ -262,6 +300,9 @@ def test_every_hard_clip_config_has_an_evaluation_of_all_its_training_clips(monk
     assert cfgs, "no experiments config uses data.hard_clips"
     monkeypatch.chdir(repo)  # the path is relative to the repo root, where train_round.sh runs
     for c in cfgs:
-        _, infos = train.load_clips(c)
+        clips, infos = train.load_clips(c)
         w = train.load_hard_clip_weights(c, [i["name"] for i in infos])
         assert w.shape == (len(infos),) and w.min() == 1.0 and w.max() > 1.0
+        if c.data.hard_frames.eval:  # hard frames too: failure points for every clip, of its length
+            fw = train.load_hard_frame_weights(c, infos, [len(r) for r, _ in clips])
+            assert fw.shape == (sum(len(r) for r, _ in clips),) and 0.1 < (fw > 1).mean() < 0.5

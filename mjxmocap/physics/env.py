@@ -161,6 +161,25 @@ def reset_probs(reference: Reference, clip_weights) -> np.ndarray:
     return p / p.sum()
 
 
+def reset_frame_probs(reference: Reference, frame_weights, clip_weights=None) -> np.ndarray:
+    """Chance of a reset starting at each frame of the reference: frame weight x its clip's
+    weight (1 when None), normalised (float64). ValueError for a vector of the wrong length, a
+    negative or non-finite weight, or all zero."""
+    w = np.asarray(frame_weights, np.float64)
+    if w.shape != (reference.num_frames,):
+        raise ValueError(f"frame_weights needs one weight per frame ({reference.num_frames}), got shape {w.shape}")
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ValueError("frame_weights must be finite and >= 0")
+    if clip_weights is not None:
+        cw = np.asarray(clip_weights, np.float64)
+        if cw.shape != (reference.num_clips,) or not np.all(np.isfinite(cw)) or np.any(cw < 0):
+            raise ValueError(f"clip_weights needs one finite weight >= 0 per clip ({reference.num_clips})")
+        w = w * cw[np.asarray(reference.clip_of_frame)]
+    if not w.sum() > 0:
+        raise ValueError("frame_weights (times the clip weights) are all zero")
+    return w / w.sum()
+
+
 def reset_logits(reference: Reference, clip_weights) -> jax.Array:
     """``reset_probs`` as float32 log-probabilities (zero weight: -inf), for ``jax.random.categorical``."""
     with np.errstate(divide="ignore"):
@@ -171,11 +190,18 @@ class TrackingEnv(brax_base.Env):
     """Follow clips of a :class:`Reference` with the generated humanoid."""
 
     def __init__(self, reference: Reference, config: ConfigDict | None = None, spec: hu.HumanoidSpec | None = None,
-                 clip_weights=None):  # fmt: skip
+                 clip_weights=None, frame_weights=None):  # fmt: skip
         """``clip_weights`` ([num_clips], >= 0): how often a reset starts in each clip, per frame of
-        it (None: every frame alike, as every policy so far trained; equal weights are the same)."""
+        it (None: every frame alike, as every policy so far trained; equal weights are the same).
+        ``frame_weights`` ([num_frames], >= 0): a weight per frame of the reference on top of its
+        clip's (``reset_frame_probs``), e.g. the frames before the spots a policy loses
+        (``physics.train.hard_frame_weights``); None: frames of a clip alike."""
         self.cfg = config or default_config()
         self._reset_logits = None if clip_weights is None else reset_logits(reference, clip_weights)
+        self._reset_cdf = None
+        if frame_weights is not None:  # inverse-CDF sampling: O(log frames) a reset, not a categorical over all
+            cdf = np.cumsum(reset_frame_probs(reference, frame_weights, clip_weights))
+            self._reset_cdf = jnp.asarray(cdf / cdf[-1], jnp.float32)
         if self.cfg.physics not in ("mjx", "mujoco_c"):
             raise ValueError(f"physics must be 'mjx' or 'mujoco_c', got {self.cfg.physics!r}")
         self.spec = spec or hu.build(self.cfg.humanoid)
@@ -232,7 +258,11 @@ class TrackingEnv(brax_base.Env):
         ref = self.ref
         # Uniform over frames; frames too close to a clip's end move back so
         # that at least two transitions remain.
-        if self._reset_logits is None:
+        if self._reset_cdf is not None:  # a frame by its weight x its clip's
+            u = jax.random.uniform(k_frame, ())
+            f = jnp.minimum(jnp.searchsorted(self._reset_cdf, u, side="right"), ref.num_frames - 1)
+            c = ref.clip_of_frame[f]
+        elif self._reset_logits is None:
             f = jax.random.randint(k_frame, (), 0, ref.num_frames)
             c = ref.clip_of_frame[f]
         else:  # a clip by weight x length, then a frame of it

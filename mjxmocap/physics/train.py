@@ -213,6 +213,20 @@ def default_config() -> ConfigDict:
     c.data.hard_clips.eval = ""
     c.data.hard_clips.split = "train_clean"
     c.data.hard_clips.boost = 0.0
+    # Hard frames, on top of the clip weights: a frame within lead_s before a spot where some start
+    # of experiments.failure_points fell (mean body distance past 0.5 m, starts every 30 frames of
+    # every clip, whole clips) weighs 1 + boost, the rest 1. Why: the clip weights come from starts
+    # at each clip's first frame and its first 300 frames, so a clip held from its start weighs 1
+    # however often it is lost later (humanoid3d_stealthy_walk0: held 295 of its first 300 frames,
+    # yet 33 of its 66 starts fail), and within a clip every frame is as likely; the spots a policy
+    # loses are few and alike (stops, turns, changes of pace; docs/MEASUREMENTS.md, "Where in a clip
+    # the policy loses it"). Mirrors and retimed copies take their clip's frames (a copy at speed v
+    # shows frame k*v at its frame k). "" = off (every policy so far).
+    c.data.hard_frames = ConfigDict()
+    c.data.hard_frames.eval = ""
+    c.data.hard_frames.split = "train"
+    c.data.hard_frames.lead_s = 1.0
+    c.data.hard_frames.boost = 0.0
     c.network = ConfigDict()
     c.network.policy_hidden = (512, 512, 256)
     c.network.value_hidden = (512, 512, 256)
@@ -382,11 +396,78 @@ def _read_hard_clip_eval(h: ConfigDict) -> dict:
     return evaluation
 
 
+def hard_frame_weights(infos, lengths, result: dict, split: str = "train", lead_frames: int = 30,
+                       boost: float = 2.0) -> list[np.ndarray]:  # fmt: skip
+    """Per training clip, a weight per frame: 1 + boost within ``lead_frames`` (of the clip as
+    recorded) before any failure frame of ``result`` (an ``experiments.failure_points`` JSON,
+    ``splits[split]["clips"]``: clip, frames, failure_frame), else 1. ``infos``: the training clips'
+    infos (``load_clips``; name, optional ``speed``), ``lengths`` their frame counts. A mirror
+    (``@mirrored``) or retimed copy (``@x0.8``, info ``speed``) takes the frames of the clip it was
+    made from: its frame k shows that clip's frame k * speed. ValueError for a split or clip the
+    result lacks, a clip of another length, a negative boost or lead."""
+    if not float(boost) >= 0 or int(lead_frames) < 0:
+        raise ValueError(f"data.hard_frames needs boost >= 0 and lead_s >= 0, got {boost}, {lead_frames} frames")
+    splits = result.get("splits", {}) if isinstance(result, dict) else {}
+    if split not in splits:
+        raise ValueError(f"the failure_points result has no split {split!r} (it has {sorted(splits)})")
+    fails, frames = {}, {}
+    try:
+        for c in splits[split]["clips"]:
+            fails[c["clip"]] = np.array([int(f) for f in c["failure_frame"] if int(f) >= 0], np.int64)
+            frames[c["clip"]] = int(c["frames"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"the result's {split!r} is not an experiments.failure_points result (per clip: clip, "
+                         f"frames, failure_frame): {e!r}") from None  # fmt: skip
+    out, missing = [], []
+    for info, n in zip(infos, lengths, strict=True):
+        base = info.get("name", "").split("@")[0]
+        if base not in fails:
+            missing.append(base)
+            continue
+        speed = float(info.get("speed", 1.0))
+        t = np.arange(int(n)) * speed  # frames of the clip as recorded
+        if int(np.floor(t[-1] + 1e-6)) >= frames[base]:
+            raise ValueError(f"clip {base!r}: {n} frames at speed {speed:g} do not fit the result's {frames[base]}")
+        f = fails[base]
+        ahead = f[None, :] - t[:, None]  # frames until each failure
+        hot = ((ahead >= 0) & (ahead <= int(lead_frames))).any(-1) if len(f) else np.zeros(len(t), bool)
+        out.append(1.0 + float(boost) * hot)
+    if missing:
+        missing = sorted(set(missing))
+        raise ValueError(f"the failure_points result's {split!r} has no clip {missing[:3]} ({len(missing)} in all): "
+                         f"run it on the same split and data settings")  # fmt: skip
+    return out
+
+
+def _read_hard_frames(h: ConfigDict) -> dict:
+    try:
+        with open(h.eval) as f:
+            result = json.load(f)
+    except (OSError, json.JSONDecodeError) as e:
+        raise ValueError(f"data.hard_frames.eval: cannot read {h.eval!r}: {e}") from None
+    return result
+
+
+def load_hard_frame_weights(cfg: ConfigDict, infos, lengths) -> np.ndarray | None:
+    """``hard_frame_weights`` from ``data.hard_frames``, concatenated over the clips as the reference
+    lays them out ([num_frames]); None when its eval is ""."""
+    h = cfg.data.hard_frames
+    if not h.eval:
+        return None
+    lead = int(round(float(h.lead_s) * float(cfg.env.control_hz)))
+    w = hard_frame_weights(infos, lengths, _read_hard_frames(h), h.split, lead, float(h.boost))
+    return np.concatenate(w)
+
+
 def check_hard_clips(cfg: ConfigDict) -> None:
-    """Before any clip loads: ``data.hard_clips``' file reads, has its split, and the boost is >= 0."""
+    """Before any clip loads: ``data.hard_clips``' and ``data.hard_frames``' files read, have their
+    split, and boost and lead are >= 0."""
     h = cfg.data.hard_clips
     if h.eval:
         hard_clip_weights([], _read_hard_clip_eval(h), h.split, float(h.boost))
+    f = cfg.data.hard_frames
+    if f.eval:
+        hard_frame_weights([], [], _read_hard_frames(f), f.split, int(round(float(f.lead_s) * 30)), float(f.boost))
 
 
 def load_hard_clip_weights(cfg: ConfigDict, names) -> np.ndarray | None:
@@ -569,8 +650,16 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
             infos = [{"name": f"clip{i}"} for i in range(len(clips))]
         ref = reflib.build_reference(spec, clips, fps=cfg.env.control_hz, ground_feet=cfg.data.ground_feet)
         weights = load_hard_clip_weights(cfg, [i.get("name", "") for i in infos])
-        env = envlib.TrackingEnv(ref, cfg.env, spec, clip_weights=weights)
+        fweights = load_hard_frame_weights(cfg, infos, [len(r) for r, _ in clips])
+        env = envlib.TrackingEnv(ref, cfg.env, spec, clip_weights=weights, frame_weights=fweights)
         log(f"{len(clips)} clips, {ref.num_frames} frames")
+        if fweights is not None:
+            hot = fweights > 1.0
+            p = envlib.reset_frame_probs(ref, fweights, weights)
+            p0 = envlib.reset_frame_probs(ref, np.ones_like(fweights), weights)
+            log(f"hard frames ({cfg.data.hard_frames.eval}, boost {float(cfg.data.hard_frames.boost):g}, lead "
+                f"{float(cfg.data.hard_frames.lead_s):g} s): {hot.mean():.0%} of the frames; resets there "
+                f"{p[hot].sum():.0%} (without: {p0[hot].sum():.0%})")  # fmt: skip
         if weights is not None:
             hard = weights > 1.0
             now = envlib.reset_probs(ref, weights)[hard].sum()
@@ -583,7 +672,7 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
             log(f"pushes: p {float(cfg.push.prob):.4f} per control step, "
                 f"{float(cfg.push.speed_min)}-{float(cfg.push.speed_max)} m/s")
     else:
-        infos, weights = [], None
+        infos, weights, fweights = [], None, None
     obs_size, act_size = env.observation_size, env.action_size
     prior_steps, restore = 0, None
     if resume:
@@ -601,6 +690,7 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
         "devices": num_devices, "processes": jax.process_count(), "host": platform.node(),
         "obs_size": obs_size, "action_size": act_size, "seed": seed,
         "reset_weights": None if weights is None else [round(float(w), 4) for w in weights],
+        "hard_frames_share": None if fweights is None else round(float((fweights > 1.0).mean()), 4),
     }  # fmt: skip
 
     def progress(step, metrics):
