@@ -401,6 +401,37 @@ def test_frame_weighted_resets_start_where_the_weights_are(standing_env):
     assert np.asarray(ref.clip_of_frame)[frame].tolist() == clip.tolist()
 
 
+def test_extra_lookahead_frames_append_the_blocks_of_those_frames(standing_env):
+    env = standing_env
+    root, rm = reflib.standing_clip(40)
+    root = np.array(root, np.float32)
+    root[:, 0] += np.arange(40) * 0.03  # glides along x: each future frame is another
+    ref = reflib.build_reference(env.spec, [(root, rm)])
+    cfg = env.cfg.copy_and_resolve_references()
+    cfg.physics = "mujoco_c"
+    two = envlib.TrackingEnv(ref, cfg, env.spec)
+    cfg5 = cfg.copy_and_resolve_references()
+    cfg5.ref_lookahead = 5
+    five = envlib.TrackingEnv(ref, cfg5, env.spec)
+    cfgx = cfg.copy_and_resolve_references()
+    cfgx.ref_lookahead_extra = (5,)
+    extra = envlib.TrackingEnv(ref, cfgx, env.spec)
+    block = (five.observation_size - two.observation_size) // 3
+    assert extra.observation_size == two.observation_size + block and envlib.lookahead_offsets(cfgx) == (1, 2, 5)
+    data = two.data_at(ref.qpos[3], ref.qvel[3])
+    info = {"frame": jnp.int32(3), "clip": jnp.int32(0), "noise_key": jax.random.PRNGKey(0),
+            "noise_params": noise_lib.clean_params()}  # fmt: skip
+    o2, o5, ox = (np.asarray(e._observe(data, info)) for e in (two, five, extra))
+    np.testing.assert_array_equal(ox[: o2.size], o2)
+    np.testing.assert_allclose(ox[o2.size :], o5[-block:], atol=1e-6)  # the t+5 block
+    assert not np.allclose(o5[-block:], o5[-2 * block : -block])  # t+5 is not t+4
+    for bad in ((2,), (6, 4), (3.5,)):
+        cfgb = cfg.copy_and_resolve_references()
+        cfgb.ref_lookahead_extra = bad
+        with pytest.raises(ValueError, match="ref_lookahead_extra"):
+            envlib.TrackingEnv(ref, cfgb, env.spec)
+
+
 def test_layout_reference_has_a_real_references_layout(standing_env):
     # the capture's tracker sizes its env on layout_reference and swaps in its own reference
     env = standing_env

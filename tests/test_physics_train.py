@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from brax.envs import base as brax_base
+from flax import serialization
 
 from mjxmocap.physics import train
 
@@ -183,6 +184,46 @@ def test_hard_frame_weights_mark_the_second_before_each_failure_on_every_copy(tm
     config = str(Path(__file__).parent.parent / "experiments" / "train_policy_cpu.py")
     cli = ["--config", config, "--out", str(tmp_path / "run"), "--set", f"data.hard_frames.eval={tmp_path / 'x.json'}"]
     assert train.main(cli) == 2  # refused before any clip loads
+
+
+def test_a_widened_checkpoint_acts_and_values_as_before_on_its_old_inputs(tmp_path):
+    from brax.training.agents.ppo import networks as ppo_networks
+
+    cfg, n, m, act = _cfg(), 6, 4, 3
+    tmpl = train.params_template(cfg, n, act)
+    rng = np.random.default_rng(0)
+    params = jax.tree.map(lambda a: np.asarray(a) + rng.normal(0, 0.3, np.shape(a)).astype(np.asarray(a).dtype),
+                          tmpl)  # fmt: skip
+    norm = params[0].replace(mean=rng.normal(size=n).astype(np.float32),
+                             std=rng.uniform(0.5, 2, n).astype(np.float32))  # fmt: skip
+    path = tmp_path / "ckpt.msgpack"
+    path.write_bytes(serialization.msgpack_serialize(serialization.to_state_dict((norm, params[1], params[2]))))
+    state = serialization.msgpack_restore(path.read_bytes())
+    mean, std = rng.normal(size=m), rng.uniform(1, 3, m)
+    wide = train.load_params(str(path), train.params_template(cfg, n + m, act),
+                             train.widen_observation(state, n + m, mean, std))  # fmt: skip
+    np.testing.assert_allclose(wide[0].mean[n:], mean, rtol=1e-6)
+    np.testing.assert_allclose(wide[0].std[n:], std, rtol=1e-6)
+    obs = rng.normal(size=(5, n)).astype(np.float32)
+    obs_wide = np.concatenate([obs, rng.normal(size=(5, m)).astype(np.float32) * 10], -1)
+    a0, _ = train.make_policy_fn(cfg, (norm, params[1]), n, act)(obs, jax.random.PRNGKey(0))
+    a1, _ = train.make_policy_fn(cfg, wide, n + m, act)(obs_wide, jax.random.PRNGKey(0))
+    np.testing.assert_allclose(np.asarray(a1), np.asarray(a0), atol=1e-5)  # the new inputs weigh nothing yet
+    v0 = ppo_networks.make_ppo_networks(n, act, value_hidden_layer_sizes=(32, 32), policy_hidden_layer_sizes=(32, 32))
+    v1 = ppo_networks.make_ppo_networks(n + m, act, value_hidden_layer_sizes=(32, 32),
+                                        policy_hidden_layer_sizes=(32, 32))  # fmt: skip
+    np.testing.assert_allclose(np.asarray(v1.value_network.apply(wide[0], wide[2], obs_wide)),
+                               np.asarray(v0.value_network.apply(norm, params[2], obs)), atol=1e-5)  # fmt: skip
+    with pytest.raises(ValueError, match="must be larger"):
+        train.widen_observation(state, n, [], [])
+    with pytest.raises(ValueError, match="positive stds"):
+        train.widen_observation(state, n + m, mean, -std)
+    with pytest.raises(ValueError, match="never fewer"):
+        train.restore_params(cfg, n - 1, act, str(path))
+    with pytest.raises(ValueError, match="takes 6 observation inputs"):
+        train.restore_params(cfg, n + m, act, str(path))  # no statistics for the new inputs: refused
+    got = train.restore_params(cfg, n + m, act, str(path), widen_stats=lambda old: (mean, std))
+    assert got[1]["params"]["MLP_0"]["hidden_0"]["kernel"].shape == (n + m, 32)
 
 
 def test_adaptive_kl_moves_the_learning_rate_and_fixed_keeps_it(tmp_path):

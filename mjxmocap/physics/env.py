@@ -48,6 +48,13 @@ def default_config() -> ConfigDict:
     # central difference of the (noisy) reference at the target frame.
     c.velocity_feedforward = 0.0
     c.ref_lookahead = 2  # reference frames t+1 .. t+k in the observation
+    # Further reference frames, t+k for each k here (each > ref_lookahead, increasing), appended
+    # after those: what the policy sees of the reference's next half second. Why: the policy loses
+    # clips where they stop, turn or change pace (docs/MEASUREMENTS.md, "Where in a clip the policy
+    # loses it"), and 2 frames (67 ms) ahead is too soon to brace for a stop. () = none, as every
+    # policy so far; a checkpoint without them resumes with them through
+    # physics.train.widen_observation (new inputs start at zero weight, so it acts as before).
+    c.ref_lookahead_extra = ()
     c.termination_distance = 0.25  # m, any body (PHC training rule)
     c.init_hinge_noise = 0.02  # rad on the reference state at reset
     # Reward = sum_i w_i exp(-k_i err_i) - penalties. PHC's weights: positions
@@ -161,6 +168,19 @@ def reset_probs(reference: Reference, clip_weights) -> np.ndarray:
     return p / p.sum()
 
 
+def lookahead_offsets(cfg: ConfigDict) -> tuple[int, ...]:
+    """The reference frames t+k the observation holds: 1 .. ref_lookahead, then ref_lookahead_extra.
+    ValueError when the extra ones are not whole, increasing and beyond ref_lookahead."""
+    base = int(cfg.ref_lookahead)
+    extra = tuple(cfg.ref_lookahead_extra) if "ref_lookahead_extra" in cfg else ()
+    if base < 1:
+        raise ValueError(f"ref_lookahead must be >= 1, got {base}")
+    if any(int(k) != k for k in extra) or any(b <= a for a, b in zip((base, *extra), extra, strict=False)):
+        raise ValueError(f"ref_lookahead_extra must be whole frames, increasing, each > ref_lookahead ({base}); "
+                         f"got {extra}")  # fmt: skip
+    return tuple(range(1, base + 1)) + tuple(int(k) for k in extra)
+
+
 def reset_frame_probs(reference: Reference, frame_weights, clip_weights=None) -> np.ndarray:
     """Chance of a reset starting at each frame of the reference: frame weight x its clip's
     weight (1 when None), normalised (float64). ValueError for a vector of the wrong length, a
@@ -197,6 +217,7 @@ class TrackingEnv(brax_base.Env):
         clip's (``reset_frame_probs``), e.g. the frames before the spots a policy loses
         (``physics.train.hard_frame_weights``); None: frames of a clip alike."""
         self.cfg = config or default_config()
+        lookahead_offsets(self.cfg)  # a clear error for bad extra reference frames
         self._reset_logits = None if clip_weights is None else reset_logits(reference, clip_weights)
         self._reset_cdf = None
         if frame_weights is not None:  # inverse-CDF sampling: O(log frames) a reset, not a categorical over all
@@ -393,7 +414,7 @@ class TrackingEnv(brax_base.Env):
         ]
         c = info["clip"]
         end = self.ref.clip_start[c] + self.ref.clip_len[c] - 1
-        for k in range(1, self.cfg.ref_lookahead + 1):
+        for k in lookahead_offsets(self.cfg):
             fk = jnp.minimum(info["frame"] + k, end)
             q = self._noisy_qpos(info, fk)
             rpos, rrot = self._ref_bodies(q)

@@ -506,11 +506,50 @@ def save_params(path: str, params, meta: dict) -> None:
         json.dump(meta, f, indent=2, default=str)
 
 
-def load_params(path: str, template):
+def widen_observation(state: dict, new_obs: int, mean, std) -> dict:
+    """A checkpoint's state dict for an observation with ``new_obs - old`` inputs appended (more
+    reference frames: env ``ref_lookahead_extra``). The normaliser takes ``mean`` / ``std`` for the
+    new inputs (their own statistics, e.g. over reset states); the first layer of the policy and of
+    the value network gets zero weights for them, so the policy acts exactly as before until it
+    learns to use them. ValueError for a smaller observation or statistics of the wrong size."""
+    norm = state["0"]
+    old = int(np.asarray(norm["mean"]).shape[0])
+    add = int(new_obs) - old
+    mean, std = np.asarray(mean, np.float32), np.asarray(std, np.float32)
+    if add <= 0:
+        raise ValueError(f"widen_observation: the new observation ({new_obs}) must be larger than {old}")
+    if mean.shape != (add,) or std.shape != (add,) or not np.all(std > 0):
+        raise ValueError(f"widen_observation: need {add} means and positive stds, got {mean.shape}, {std.shape}")
+    count = float(np.asarray(norm["count"]["hi"])) * 2.0**32 + float(np.asarray(norm["count"]["lo"])) \
+        if isinstance(norm["count"], dict) else float(np.asarray(norm["count"]))  # fmt: skip
+    var_sum = (std.astype(np.float64) ** 2 * count).astype(np.float32)  # Brax: std = sqrt(summed_variance / count)
+    new_norm = {**norm,
+                "mean": np.concatenate([np.asarray(norm["mean"]), mean]),
+                "std": np.concatenate([np.asarray(norm["std"]), std]),
+                "summed_variance": np.concatenate([np.asarray(norm["summed_variance"]), var_sum])}  # fmt: skip
+
+    def pad_first(net: dict) -> dict:
+        net = jax.tree.map(lambda a: a, net)  # a copy of the nesting
+        layers = net["params"]["MLP_0"] if "MLP_0" in net["params"] else net["params"]
+        k = np.asarray(layers["hidden_0"]["kernel"])
+        if k.shape[0] != old:
+            raise ValueError(f"widen_observation: first layer takes {k.shape[0]} inputs, the normaliser {old}")
+        layers["hidden_0"] = {**layers["hidden_0"], "kernel": np.concatenate([k, np.zeros((add, k.shape[1]), k.dtype)])}
+        return net
+
+    out = {**state, "0": new_norm, "1": pad_first(state["1"])}
+    if "2" in state:
+        out["2"] = pad_first(state["2"])
+    return out
+
+
+def load_params(path: str, template, state: dict | None = None):
     """(normaliser, policy, value) params; a policy-only export (no "2") keeps the template's value net
-    (zeros if the template is abstract: ``params_template(..., abstract=True)``)."""
-    with open(path, "rb") as f:
-        state = serialization.msgpack_restore(f.read())
+    (zeros if the template is abstract: ``params_template(..., abstract=True)``). ``state``: the
+    file's state dict, already read (and e.g. widened), instead of reading ``path``."""
+    if state is None:
+        with open(path, "rb") as f:
+            state = serialization.msgpack_restore(f.read())
     if "2" not in state:
         value = jax.tree.map(lambda a: np.zeros(a.shape, a.dtype) if isinstance(a, jax.ShapeDtypeStruct) else a,
                              template[2])  # fmt: skip
@@ -588,17 +627,42 @@ def has_value_network(path: str) -> bool:
         return "2" in serialization.msgpack_restore(f.read())
 
 
-def restore_params(cfg: ConfigDict, obs_size: int, action_size: int, resume: str, value_from: str | None = None):
+def _read_state(path: str, obs_size: int, widen_stats=None) -> dict:
+    """A checkpoint's state dict, widened to ``obs_size`` inputs when it has fewer and ``widen_stats``
+    (old size -> (mean, std) of the new inputs) is given; ValueError otherwise."""
+    with open(path, "rb") as f:
+        state = serialization.msgpack_restore(f.read())
+    old = int(np.asarray(state["0"]["mean"]).shape[0])
+    if old == obs_size:
+        return state
+    if old > obs_size or widen_stats is None:
+        raise ValueError(f"{path!r} takes {old} observation inputs, the env gives {obs_size}: a policy "
+                         f"resumes with more reference frames (env.ref_lookahead_extra), never fewer")  # fmt: skip
+    return widen_observation(state, obs_size, *widen_stats(old))
+
+
+def restore_params(cfg: ConfigDict, obs_size: int, action_size: int, resume: str, value_from: str | None = None,
+                   widen_stats=None):  # fmt: skip
     """(normaliser, policy, value) to continue from: all from ``resume``, or the
-    policy from ``resume`` and normaliser + value network from ``value_from``."""
+    policy from ``resume`` and normaliser + value network from ``value_from``.
+    ``widen_stats`` (old size -> (mean, std) of the added inputs): lets a checkpoint
+    with a smaller observation resume (``widen_observation``)."""
     tmpl = params_template(cfg, obs_size, action_size)
-    params = load_params(resume, tmpl)
+    params = load_params(resume, tmpl, _read_state(resume, obs_size, widen_stats))
     if value_from:
         if not has_value_network(value_from):
             raise ValueError(f"--value-from {value_from!r} holds no value network (a policy-only export)")
-        other = load_params(value_from, tmpl)
+        other = load_params(value_from, tmpl, _read_state(value_from, obs_size, widen_stats))
         params = (other[0], params[1], other[2])
     return params
+
+
+def observation_stats(env, first: int, num: int = 1024, seed: int = 0):
+    """(mean, std) of observation inputs [first:] over ``num`` reset states of ``env`` (random
+    frames, the training noise): the normaliser's start for inputs a resumed policy never saw."""
+    keys = jax.random.split(jax.random.PRNGKey(seed), num)
+    obs = np.asarray(jax.jit(jax.vmap(env.reset))(keys).obs, np.float64)[:, first:]
+    return obs.mean(0), np.maximum(obs.std(0), 1e-3)
 
 
 LR_SCHEDULES = {"fixed": "NONE", "adaptive_kl": "ADAPTIVE_KL"}
@@ -676,7 +740,17 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
     obs_size, act_size = env.observation_size, env.action_size
     prior_steps, restore = 0, None
     if resume:
-        restore = restore_params(cfg, obs_size, act_size, resume, value_from)
+        widened = []
+
+        def widen_stats(old):
+            widened.append(old)
+            return observation_stats(env, old)
+
+        restore = restore_params(cfg, obs_size, act_size, resume, value_from, widen_stats)
+        if widened:
+            log(f"observation widened from {widened[0]} to {obs_size} inputs (reference frames "
+                f"{envlib.lookahead_offsets(cfg.env)}): the new ones start at zero weight, normalised by "
+                f"their statistics over 1024 reset states")  # fmt: skip
         with open(os.path.splitext(resume)[0] + ".json") as f:
             prior_steps = int(json.load(f).get("total_env_steps", 0))
         log(f"resuming from {resume} ({prior_steps} env steps so far)"

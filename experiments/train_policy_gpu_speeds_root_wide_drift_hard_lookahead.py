@@ -1,0 +1,36 @@
+"""The hard-clip recipe (train_policy_gpu_speeds_root_wide_drift_hard.py) seeing half a second ahead.
+
+Every policy so far observed the reference 1 and 2 frames ahead (67 ms).
+Started every 30 frames of every clip (`python -m experiments.failure_points`;
+docs/MEASUREMENTS.md, "Where in a clip the policy loses it"), the policy
+loses held-out clips where they stop, turn or change pace: 28 of the
+held-out long walk's 31 failing starts fail within a second after it slows
+below 0.3 m/s. A person braces for a stop before it comes; two frames ahead
+the policy cannot. This arm adds the reference at t+5, t+10 and t+15 frames
+(`env.ref_lookahead_extra`; 1,077 -> 2,151 observation inputs). It resumes
+the 379.0 M training state through `physics.train.widen_observation`: the
+new inputs start at zero weight in the policy's and the critic's first
+layer (so it acts as the 379.0 M policy until it learns to use them), and
+the normaliser starts them from their statistics over 1,024 reset states.
+Everything else is the hard-clip recipe.
+
+    python -m experiments.gpu.carry_in --hide
+    RESUME_FROM=assets/policy/training_state.msgpack LIFT=0 JC=0 \\
+        CONFIG=experiments/train_policy_gpu_speeds_root_wide_drift_hard_lookahead.py \\
+        bash experiments/gpu/train_round.sh 530
+
+A checkpoint of this arm takes 2,151 inputs, so the rounds after it resume
+from it with the same config (or more frames), and the capture and
+`physics.evaluate` read the frames from its JSON.
+"""
+
+import os
+
+from mjxmocap.config import load_config_file
+
+
+def get_config():
+    here = os.path.dirname(os.path.abspath(__file__))
+    c = load_config_file(os.path.join(here, "train_policy_gpu_speeds_root_wide_drift_hard.py")).unlock()
+    c.env.ref_lookahead_extra = (5, 10, 15)
+    return c.lock()
