@@ -373,6 +373,21 @@ def analyse(policy_path: str, splits=("heldout", "train"), stride: int = 30, win
     return res
 
 
+def _load_results(paths) -> list[tuple[str, dict]]:
+    """(path relative to the repo, content) of result files of this script; ValueError for a file that
+    cannot be read or is not such a result."""
+    out = []
+    for path in paths:
+        try:
+            with open(path) as f:
+                r = json.load(f)
+            r["splits"].items()
+        except (OSError, json.JSONDecodeError, KeyError, TypeError, AttributeError) as e:
+            raise ValueError(f"cannot read {path!r} as a failure_points result: {e!r}") from None
+        out.append((os.path.relpath(path, ev.REPO), r))
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--policy", default=ev.DEFAULT_POLICY)
@@ -393,16 +408,10 @@ def main(argv=None) -> int:
     args = argv if argv is not None else sys.argv[1:]
     if a.compare:
         try:
-            runs = []
-            for path in a.compare:
-                with open(path) as f:
-                    runs.append(json.load(f))
-            res = compare(*runs)
-        except (OSError, json.JSONDecodeError, KeyError, TypeError) as e:
-            print(f"error: cannot compare {a.compare}: {e!r}", file=sys.stderr)
-            return 2
-        except ValueError as e:
-            print(f"error: {e}", file=sys.stderr)
+            res = compare(*(r for _, r in _load_results(a.compare)))
+        except (ValueError, KeyError, TypeError) as e:
+            print(f"error: {e if isinstance(e, ValueError) else 'not failure_points results: ' + repr(e)}",
+                  file=sys.stderr)  # fmt: skip
             return 2
         for split, r in res.items():
             print(f"{split}: {r['starts']} starts; the candidate holds {r['longer']} longer, {r['shorter']} shorter, "
@@ -416,16 +425,11 @@ def main(argv=None) -> int:
         return 0
     if a.trend:
         try:
-            runs = []
-            for path in a.trend:
-                with open(path) as f:
-                    runs.append((os.path.relpath(path, ev.REPO), json.load(f)))
+            runs = _load_results(a.trend)
             rows = trend(runs)
-        except (OSError, json.JSONDecodeError, KeyError, TypeError) as e:
-            print(f"error: cannot read the results {a.trend}: {e!r}", file=sys.stderr)
-            return 2
-        except ValueError as e:
-            print(f"error: {e}", file=sys.stderr)
+        except (ValueError, KeyError, TypeError) as e:
+            print(f"error: {e if isinstance(e, ValueError) else 'not failure_points results: ' + repr(e)}",
+                  file=sys.stderr)  # fmt: skip
             return 2
         for r in rows:
             print(f"{r['policy_env_steps'] / 1e6:7.1f} M  " + "  ".join(

@@ -98,7 +98,7 @@ def test_sign_test_and_the_start_by_start_comparison(tmp_path, capsys):
     assert "holds 2 longer, 0 shorter" in capsys.readouterr().out
     assert json.loads((tmp_path / "c.json").read_text())["splits"]["heldout"]["longer"] == 2
     assert fp.main(["--compare", str(a), str(tmp_path / "missing.json")]) == 2
-    assert "cannot compare" in capsys.readouterr().err
+    assert "cannot read" in capsys.readouterr().err
 
 
 def test_trend_sorts_checkpoints_by_steps_and_draws_them(tmp_path, capsys):
@@ -126,3 +126,15 @@ def test_trend_sorts_checkpoints_by_steps_and_draws_them(tmp_path, capsys):
     assert [r["policy_env_steps"] for r in got["rows"]] == [100_000_000, 300_000_000]
     assert (tmp_path / "trend.png").stat().st_size > 1000
     assert "100.0 M" in capsys.readouterr().out
+
+
+def test_files_that_are_not_results_are_clear_errors(tmp_path, capsys):
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps({"stride_frames": 30, "window_frames": 150, "splits": {"heldout": {"overall": {}}}}))
+    good = tmp_path / "good.json"
+    good.write_text(json.dumps(_result([1, 2])))
+    assert fp.main(["--compare", str(good), str(other)]) == 2
+    assert "not failure_points results" in capsys.readouterr().err
+    (tmp_path / "list.json").write_text("[1, 2]")
+    assert fp.main(["--trend", str(tmp_path / "list.json")]) == 2
+    assert "as a failure_points result" in capsys.readouterr().err

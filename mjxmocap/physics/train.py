@@ -385,12 +385,17 @@ def hard_clip_weights(names, evaluation: dict, split: str = "train_clean", boost
     return np.array([1.0 + float(boost) * lost[b] for b in base])
 
 
-def _read_hard_clip_eval(h: ConfigDict) -> dict:
+def _read_json(path: str, what: str):
+    """A JSON file's content; ValueError naming ``what`` (the config key) when it cannot be read."""
     try:
-        with open(h.eval) as f:
-            evaluation = json.load(f)
+        with open(path) as f:
+            return json.load(f)
     except (OSError, json.JSONDecodeError) as e:
-        raise ValueError(f"data.hard_clips.eval: cannot read {h.eval!r}: {e}") from None
+        raise ValueError(f"{what}: cannot read {path!r}: {e}") from None
+
+
+def _read_hard_clip_eval(h: ConfigDict) -> dict:
+    evaluation = _read_json(h.eval, "data.hard_clips.eval")
     if not isinstance(evaluation, dict):
         raise ValueError(f"data.hard_clips.eval: {h.eval!r} is not a physics.evaluate result")
     return evaluation
@@ -440,12 +445,7 @@ def hard_frame_weights(infos, lengths, result: dict, split: str = "train", lead_
 
 
 def _read_hard_frames(h: ConfigDict) -> dict:
-    try:
-        with open(h.eval) as f:
-            result = json.load(f)
-    except (OSError, json.JSONDecodeError) as e:
-        raise ValueError(f"data.hard_frames.eval: cannot read {h.eval!r}: {e}") from None
-    return result
+    return _read_json(h.eval, "data.hard_frames.eval")
 
 
 def load_hard_frame_weights(cfg: ConfigDict, infos, lengths) -> np.ndarray | None:
