@@ -152,6 +152,16 @@ def foot_penalty(w: ConfigDict, foot0, foot1, ref_foot0, ref_foot1, sole):
     return w.w_slide * slide + w.w_sink * sink, {"slide": slide, "sink": sink}
 
 
+def _clip_weights(reference: Reference, clip_weights) -> np.ndarray:
+    """clip_weights as float64, checked: one per clip, finite, >= 0 (ValueError otherwise)."""
+    w = np.asarray(clip_weights, np.float64)
+    if w.shape != (reference.num_clips,):
+        raise ValueError(f"clip_weights needs one weight per clip ({reference.num_clips}), got shape {w.shape}")
+    if not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ValueError("clip_weights must be finite, >= 0 and not all zero")
+    return w
+
+
 def reset_probs(reference: Reference, clip_weights) -> np.ndarray:
     """Chance of a reset starting in each clip: weight x frames, normalised (float64).
 
@@ -159,10 +169,8 @@ def reset_probs(reference: Reference, clip_weights) -> np.ndarray:
     ValueError for a weight vector of the wrong length, a negative or
     non-finite weight, or all zero.
     """
-    w = np.asarray(clip_weights, np.float64)
-    if w.shape != (reference.num_clips,):
-        raise ValueError(f"clip_weights needs one weight per clip ({reference.num_clips}), got shape {w.shape}")
-    if not np.all(np.isfinite(w)) or np.any(w < 0) or not w.sum() > 0:
+    w = _clip_weights(reference, clip_weights)
+    if not w.sum() > 0:
         raise ValueError("clip_weights must be finite, >= 0 and not all zero")
     p = w * np.asarray(reference.clip_len, np.float64)
     return p / p.sum()
@@ -191,10 +199,7 @@ def reset_frame_probs(reference: Reference, frame_weights, clip_weights=None) ->
     if not np.all(np.isfinite(w)) or np.any(w < 0):
         raise ValueError("frame_weights must be finite and >= 0")
     if clip_weights is not None:
-        cw = np.asarray(clip_weights, np.float64)
-        if cw.shape != (reference.num_clips,) or not np.all(np.isfinite(cw)) or np.any(cw < 0):
-            raise ValueError(f"clip_weights needs one finite weight >= 0 per clip ({reference.num_clips})")
-        w = w * cw[np.asarray(reference.clip_of_frame)]
+        w = w * _clip_weights(reference, clip_weights)[np.asarray(reference.clip_of_frame)]
     if not w.sum() > 0:
         raise ValueError("frame_weights (times the clip weights) are all zero")
     return w / w.sum()

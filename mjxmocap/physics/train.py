@@ -448,14 +448,18 @@ def _read_hard_frames(h: ConfigDict) -> dict:
     return _read_json(h.eval, "data.hard_frames.eval")
 
 
+def _lead_frames(cfg: ConfigDict) -> int:
+    """``data.hard_frames.lead_s`` in control frames."""
+    return int(round(float(cfg.data.hard_frames.lead_s) * float(cfg.env.control_hz)))
+
+
 def load_hard_frame_weights(cfg: ConfigDict, infos, lengths) -> np.ndarray | None:
     """``hard_frame_weights`` from ``data.hard_frames``, concatenated over the clips as the reference
     lays them out ([num_frames]); None when its eval is ""."""
     h = cfg.data.hard_frames
     if not h.eval:
         return None
-    lead = int(round(float(h.lead_s) * float(cfg.env.control_hz)))
-    w = hard_frame_weights(infos, lengths, _read_hard_frames(h), h.split, lead, float(h.boost))
+    w = hard_frame_weights(infos, lengths, _read_hard_frames(h), h.split, _lead_frames(cfg), float(h.boost))
     return np.concatenate(w)
 
 
@@ -467,7 +471,7 @@ def check_hard_clips(cfg: ConfigDict) -> None:
         hard_clip_weights([], _read_hard_clip_eval(h), h.split, float(h.boost))
     f = cfg.data.hard_frames
     if f.eval:
-        hard_frame_weights([], [], _read_hard_frames(f), f.split, int(round(float(f.lead_s) * 30)), float(f.boost))
+        hard_frame_weights([], [], _read_hard_frames(f), f.split, _lead_frames(cfg), float(f.boost))
 
 
 def load_hard_clip_weights(cfg: ConfigDict, names) -> np.ndarray | None:
@@ -740,15 +744,16 @@ def train(cfg: ConfigDict, out_dir: str, resume: str | None = None, log=print, c
     obs_size, act_size = env.observation_size, env.action_size
     prior_steps, restore = 0, None
     if resume:
-        widened = []
+        widened = {}
 
-        def widen_stats(old):
-            widened.append(old)
-            return observation_stats(env, old)
+        def widen_stats(old):  # once, though resume and value_from may both need it
+            if old not in widened:
+                widened[old] = observation_stats(env, old)
+            return widened[old]
 
         restore = restore_params(cfg, obs_size, act_size, resume, value_from, widen_stats)
         if widened:
-            log(f"observation widened from {widened[0]} to {obs_size} inputs (reference frames "
+            log(f"observation widened from {min(widened)} to {obs_size} inputs (reference frames "
                 f"{envlib.lookahead_offsets(cfg.env)}): the new ones start at zero weight, normalised by "
                 f"their statistics over 1024 reset states")  # fmt: skip
         with open(os.path.splitext(resume)[0] + ".json") as f:
