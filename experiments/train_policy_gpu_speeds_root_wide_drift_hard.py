@@ -29,7 +29,12 @@ longer (39.4 -> 44.1 frames for the drift recipe, 45.4 with hard clips),
 neither was shipped (docs/MEASUREMENTS.md, "The hard-clip A/B"), and this
 arm's 379.0 M checkpoint is the training state since. The weights now come
 from that checkpoint's evaluation (`policy_hard_379.0M_eval_mujoco_c_speed1.json`):
-1.00-2.79, resets on the clips it loses 72 % (uniform: 55 %).
+1.00-2.79, resets on the clips it loses 72 % (uniform: 55 %). GPU round 21
+(2026-12-24, one H200) ran this arm alone from 379.0 M to 425.9 M, the
+training state since ("GPU round 21"); the weights now come from the 425.9 M
+checkpoint's evaluation (`policy_hard_425.9M_eval_mujoco_c_speed1.json`):
+1.00-2.80, resets on the clips it loses 67 % (uniform: 48 %; it holds 20
+of the 55 training clips to the end, against 18).
 
     RESUME_FROM=assets/policy/training_state.msgpack LIFT=0 JC=0 MEM_AB=0.42 \
         CONFIG=experiments/train_policy_gpu_speeds_root_wide_drift.py \
@@ -53,6 +58,6 @@ from mjxmocap.config import load_config_file
 def get_config():
     here = os.path.dirname(os.path.abspath(__file__))
     c = load_config_file(os.path.join(here, "train_policy_gpu_speeds_root_wide_drift.py")).unlock()
-    c.data.hard_clips.eval = "experiments/results/policy_hard_379.0M_eval_mujoco_c_speed1.json"
+    c.data.hard_clips.eval = "experiments/results/policy_hard_425.9M_eval_mujoco_c_speed1.json"
     c.data.hard_clips.boost = 2.0
     return c.lock()

@@ -16,7 +16,10 @@ to about half. Everything else is the hard-clip recipe; networks and
 observation are unchanged, so it resumes the training state with its
 critic. The failure points come from the training state's own policy: a
 round that resumes another checkpoint should run failure_points on it and
-point `data.hard_frames.eval` at that file.
+point `data.hard_frames.eval` at that file. Since GPU round 21 the
+training state is the 425.9 M checkpoint and the failure points are its own
+(`failure_points_425.9M.json`): 22 % of the training frames are hot, and
+resets there go from 30 % (the hard-clip weights alone) to 47 %.
 
     python -m experiments.gpu.carry_in --hide
     RESUME_FROM=assets/policy/training_state.msgpack LIFT=0 JC=0 \\
@@ -32,7 +35,7 @@ from mjxmocap.config import load_config_file
 def get_config():
     here = os.path.dirname(os.path.abspath(__file__))
     c = load_config_file(os.path.join(here, "train_policy_gpu_speeds_root_wide_drift_hard.py")).unlock()
-    c.data.hard_frames.eval = "experiments/results/failure_points.json"
+    c.data.hard_frames.eval = "experiments/results/failure_points_425.9M.json"
     c.data.hard_frames.split = "train"
     c.data.hard_frames.lead_s = 1.0
     c.data.hard_frames.boost = 1.0
