@@ -31,6 +31,28 @@ def test_summarize_applies_the_half_metre_rule_and_scores_before_the_failure():
     o = ev._overall(rows)
     assert o["success_rate"] == 0.5 and o["clips"] == 2
     assert [r["frames_before_failure"] for r in rows] == [steps, 6] and o["mean_frames_before_failure"] == 8.5
+    # clip 1's 1 cm lift moves every body alike: all of it is the pelvis's, none the pose's
+    np.testing.assert_allclose(rows[1]["root_error_mm"], 10.0, rtol=1e-3)
+    np.testing.assert_allclose(rows[1]["root_aligned_error_mm"], 0.0, atol=1e-3)
+    # weighted by the frames scored (11 and 6), not one clip one vote
+    assert [r["frames_scored"] for r in rows] == [steps, 6]
+    np.testing.assert_allclose(o["mean_body_error_mm"], 5.0, rtol=1e-3)
+    np.testing.assert_allclose(o["body_error_by_frames_mm"], 10.0 * 6 / 17, rtol=1e-3)
+
+
+def test_summarize_splits_the_body_error_into_pelvis_and_pose_and_gives_the_median():
+    spec = hu.build(hu.default_config())
+    ref = reflib.build_reference(spec, [reflib.standing_clip(12)])
+    frame = np.arange(1, 12)[None]
+    pos = np.asarray(ref.body_pos)[frame].copy()
+    pos[0, :, 5, 1] += 0.24  # one of the 24 bodies 24 cm to the side: 1 cm a body on average
+    pos[0, :3, :, 0] += 0.1  # the whole body 10 cm ahead on the first 3 frames
+    rows = ev.summarize(ref, pos, np.zeros((1, 11, 4)), frame, ["a"])
+    assert pos.shape[2] == 24 and rows[0]["success"]
+    np.testing.assert_allclose(rows[0]["root_aligned_error_mm"], 10.0, rtol=1e-3)  # the pose: the one body
+    np.testing.assert_allclose(rows[0]["root_error_mm"], 100.0 * 3 / 11, rtol=1e-3)
+    np.testing.assert_allclose(rows[0]["median_body_error_mm"], 10.0, rtol=1e-3)  # 8 of 11 frames: 1 cm
+    assert rows[0]["mean_body_error_mm"] > rows[0]["median_body_error_mm"] + 20
 
 
 def test_failure_state_splits_the_root_error_along_and_across_the_travel():

@@ -11,7 +11,9 @@ vmapped rollout (clean and noisy share its compiled program: the noise
 switch is an argument). Per clip and overall it reports: success (UHC/PHC rule: the
 clip fails as soon as the mean body distance to the clean reference exceeds
 0.5 m), the frames tracked before that failure (the clip's steps, length - 1, when
-none), mean body-position error (mm, over the frames before a failure),
+none), mean body-position error (mm, over the frames before a failure;
+per clip also its median, the pelvis's error and the pose's about the
+pelvis, and overall each weighted by the frames scored as well as per clip),
 foot sliding (mm/frame where the reference foot is planted) and ground
 penetration of the foot soles (mean depth mm, share of frames > 5 mm).
 No helper forces exist in the env; every result says so. ``--speed`` plays
@@ -144,6 +146,8 @@ def summarize(ref: reflib.Reference, pos, sole, frame, names) -> list[dict]:
         over = np.nonzero(dist > SUCCESS_DISTANCE)[0]
         fail = int(over[0]) if len(over) else steps
         ok = slice(0, max(fail, 1))
+        # the pose alone: every body relative to the pelvis (body 0), in the world's axes
+        local = np.linalg.norm((p[ok] - p[ok, :1]) - (r[ok] - r[ok, :1]), axis=-1).mean(-1)
         slide = float(M.foot_sliding(jnp.asarray(p[ok]), jnp.asarray(r[ok])))
         depth = np.maximum(-sole[c, :steps][ok], 0.0)
         rows.append({
@@ -151,6 +155,10 @@ def summarize(ref: reflib.Reference, pos, sole, frame, names) -> list[dict]:
             "failed_at_frame": None if not len(over) else fail,
             "frames_before_failure": fail,  # the clip's steps when it never fails
             "mean_body_error_mm": float(1000 * dist[ok].mean()),
+            "median_body_error_mm": float(1000 * np.median(dist[ok])),
+            "root_error_mm": float(1000 * np.linalg.norm(p[ok, 0] - r[ok, 0], axis=-1).mean()),
+            "root_aligned_error_mm": float(1000 * local.mean()),
+            "frames_scored": int(max(fail, 1)),
             "foot_sliding_mm": slide,
             "penetration_mm": float(1000 * depth.max(-1).mean()),
             "penetration_freq": float((depth.max(-1) > 0.005).mean()),
@@ -159,13 +167,20 @@ def summarize(ref: reflib.Reference, pos, sole, frame, names) -> list[dict]:
 
 
 def _overall(rows):
+    """Means over clips; the ``*_by_frames_mm`` errors weigh each clip by the frames it was scored
+    on (those before its failure), so a short clip that drifts off counts for its few frames."""
     if not rows:
         return {}
+    n = np.array([r["frames_scored"] for r in rows], float)
+    by_frames = lambda k: float(np.sum(n * [r[k] for r in rows]) / n.sum())  # noqa: E731
     return {
         "clips": len(rows),
         "success_rate": float(np.mean([r["success"] for r in rows])),
         "mean_frames_before_failure": float(np.mean([r["frames_before_failure"] for r in rows])),
         "mean_body_error_mm": float(np.mean([r["mean_body_error_mm"] for r in rows])),
+        "body_error_by_frames_mm": by_frames("mean_body_error_mm"),
+        "root_error_by_frames_mm": by_frames("root_error_mm"),
+        "root_aligned_error_by_frames_mm": by_frames("root_aligned_error_mm"),
         "foot_sliding_mm": float(np.mean([r["foot_sliding_mm"] for r in rows])),
         "penetration_mm": float(np.mean([r["penetration_mm"] for r in rows])),
         "penetration_freq": float(np.mean([r["penetration_freq"] for r in rows])),
@@ -285,6 +300,9 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
             log(f"{'overall':34s} success {100 * o['success_rate']:.1f}%  "
                 f"frames {o['mean_frames_before_failure']:.1f}  err {o['mean_body_error_mm']:.1f} mm  "
                 f"slide {o['foot_sliding_mm']:.2f} mm  pen {o['penetration_mm']:.2f} mm")  # fmt: skip
+            log(f"{'':34s} weighted by frames: err {o['body_error_by_frames_mm']:.1f} mm; pelvis "
+                f"{o['root_error_by_frames_mm']:.1f} mm, pose about the pelvis "
+                f"{o['root_aligned_error_by_frames_mm']:.1f} mm")  # fmt: skip
     return results
 
 
