@@ -6,8 +6,9 @@ only the physics engine and the batch change, to what two CPU cores can step:
 
 - `env.physics = "mujoco_c"`: the substeps run in MuJoCo C through a host
   callback (1,548 env steps/s at 256 envs on the 2-core CPU, 11.9x MJX;
-  `experiments/results/bench_train_cpu.json`). A policy moves between the
-  engines (README, "Training on a CPU").
+  `experiments/results/bench_train_cpu.json`; this config ran at 4.7-4.8 k
+  on 2026-12-24, docs/MEASUREMENTS.md "GPU round 21"). A policy moves
+  between the engines (README, "Training on a CPU").
 - 512 envs, one 20-step unroll each per update (10,240 env steps), 4
   minibatches of 128 sequences (2,560 transitions), 2 epochs: 8 gradient steps
   per update, one per 1,280 env steps. The GPU arm takes one per 2,560 on

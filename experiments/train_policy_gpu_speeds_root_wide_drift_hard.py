@@ -27,7 +27,7 @@ GPU round 19 (2026-12-24) ran it from the 366.3 M state beside the drift
 recipe, 12.8 M env steps each: both held the training clips lost early
 longer (39.4 -> 44.1 frames for the drift recipe, 45.4 with hard clips),
 neither was shipped (docs/MEASUREMENTS.md, "The hard-clip A/B"), and this
-arm's 379.0 M checkpoint is the training state since. The weights now come
+arm's 379.0 M checkpoint was the training state after it. The weights then came
 from that checkpoint's evaluation (`policy_hard_379.0M_eval_mujoco_c_speed1.json`):
 1.00-2.79, resets on the clips it loses 72 % (uniform: 55 %). GPU round 21
 (2026-12-24, one H200) ran this arm alone from 379.0 M to 425.9 M, the
