@@ -1,9 +1,10 @@
 """The lookahead arm (train_policy_gpu_speeds_root_wide_drift_hard_lookahead.py) on a CPU-only machine.
 
 The hard-clip recipe seeing the reference 5, 10 and 15 frames ahead as well
-as 1 and 2 (`env.ref_lookahead_extra`; resuming the 1,077-input training
-state widens its first layers at zero weight, docs/MEASUREMENTS.md, "Half a
-second ahead"), with the substeps in MuJoCo C (`env.physics = "mujoco_c"`).
+as 1 and 2 (`env.ref_lookahead_extra`; a 1,077-input checkpoint resumed
+with it widens its first layers at zero weight, docs/MEASUREMENTS.md, "Half a
+second ahead"; the training state has the 2,151 inputs since GPU round 22),
+with the substeps in MuJoCo C (`env.physics = "mujoco_c"`).
 
 The batch keeps the GPU arm's update geometry at a quarter of its envs, not
 train_policy_cpu_c_hard.py's small one: 2,048 envs, one 20-step unroll each
@@ -30,6 +31,8 @@ def get_config():
     # recipe with these frames, so this is the same arm on MuJoCo C with the GPU's update geometry
     c = load_config_file(os.path.join(here, "train_policy_cpu_c_hard.py")).unlock()
     c.env.ref_lookahead_extra = (5, 10, 15)
+    # as the GPU arm: weights from the training state's (474.7 M, GPU round 22) own evaluation
+    c.data.hard_clips.eval = "experiments/results/policy_lookahead_474.7M_eval_mujoco_c_speed1.json"
     c.ppo.num_envs = 2048
     c.ppo.batch_size = 512
     c.ppo.num_updates_per_batch = 4

@@ -6,6 +6,7 @@ Kept free of heavy imports (no brax / MJX) so any entry point can use it.
 from __future__ import annotations
 
 import importlib.util
+import re
 
 import ml_collections
 
@@ -26,6 +27,20 @@ def load_config_file(path: str) -> ml_collections.ConfigDict:
     return mod.get_config()
 
 
+_INT = re.compile(r"[+-]?\d+")
+_FLOAT = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+
+
+def _tuple_of(parts: list[str]) -> tuple:
+    """Elements for an empty tuple default: ints or floats when every one is written as such, else strings
+    (a clip name like "01_01" stays a string, though Python's int() would take it)."""
+    if parts and all(_INT.fullmatch(v) for v in parts):
+        return tuple(int(v) for v in parts)
+    if parts and all(_FLOAT.fullmatch(v) for v in parts):
+        return tuple(float(v) for v in parts)
+    return tuple(parts)
+
+
 def apply_overrides(cfg: ml_collections.ConfigDict, overrides: list[str]) -> ml_collections.ConfigDict:
     """Dotted overrides ``key.sub=value``, the value cast to the existing entry's type."""
     cfg = cfg.copy_and_resolve_references()
@@ -43,8 +58,12 @@ def apply_overrides(cfg: ml_collections.ConfigDict, overrides: list[str]) -> ml_
         elif isinstance(old, int | float):
             node[leaf] = type(old)(float(val))
         elif isinstance(old, tuple):  # "512,512,256"; elements keep the type of the old ones
-            kind = type(old[0]) if old else str
-            node[leaf] = tuple(kind(float(v)) if kind in (int, float) else kind(v) for v in val.split(",") if v)
+            parts = [v.strip() for v in val.strip("()").split(",") if v.strip()]
+            if old:
+                kind = type(old[0])
+                node[leaf] = tuple(kind(float(v)) if kind in (int, float) else kind(v) for v in parts)
+            else:  # an empty default (e.g. env.ref_lookahead_extra): numbers where they read as numbers
+                node[leaf] = _tuple_of(parts)
         else:
             node[leaf] = val
     return cfg

@@ -258,6 +258,13 @@ def test_overrides_and_config_errors(tmp_path):
     assert cfg.ppo.num_envs == 8 and cfg.data.mirror is False
     cfg = train.apply_overrides(train.default_config(), ["network.value_hidden=1024,512", "data.include=a,b"])
     assert cfg.network.value_hidden == (1024, 512) and cfg.data.include == ("a", "b")
+    # an empty tuple default takes numbers as numbers, "(5, 10, 15)" as "5,10,15"
+    for val in ("5,10,15", "(5, 10, 15)"):
+        cfg = train.apply_overrides(train.default_config(), [f"env.ref_lookahead_extra={val}"])
+        assert cfg.env.ref_lookahead_extra == (5, 10, 15), val
+    assert train.apply_overrides(train.default_config(), ["env.ref_lookahead_extra="]).env.ref_lookahead_extra == ()
+    cfg = train.apply_overrides(train.default_config(), ["data.include=cmu_01_01,01_01"])
+    assert cfg.data.include == ("cmu_01_01", "01_01")  # names stay names, though int("01_01") == 101
     with pytest.raises(ValueError, match="key.sub=value"):
         train.apply_overrides(train.default_config(), ["ppo.num_envs"])
     assert train.main(["--config", str(tmp_path / "missing.py")]) == 2
