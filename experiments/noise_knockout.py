@@ -40,8 +40,6 @@ import numpy as np
 
 from experiments.failure_points import sign_test
 from mjxmocap.body import humanoid as hu
-from mjxmocap.config import apply_overrides
-from mjxmocap.physics import env as envlib
 from mjxmocap.physics import evaluate as ev
 from mjxmocap.physics import train as trainlib
 
@@ -72,11 +70,7 @@ def run_policy(path: str, splits, variants, seeds, max_frames: int, physics: str
         ref, names = ev.judged_reference(cfg, spec, split, 1.0, max_frames)
         out[split] = {}
         for v in variants:
-            ecfg = apply_overrides(ev.judged_env_config(cfg.env), list(VARIANTS[v]))
-            ecfg.noise.enabled = True
-            ecfg.init_hinge_noise = 0.0
-            ecfg.physics = physics
-            env = envlib.TrackingEnv(ref, ecfg, spec)
+            env = ev.judged_env(ref, ev.judged_env_config(cfg.env, VARIANTS[v]), spec, physics)
             run = ev.make_rollout(env, policy, int(np.max(np.asarray(ref.clip_len))) - 1)
             t = time.time()
             rows = []
@@ -91,13 +85,10 @@ def run_policy(path: str, splits, variants, seeds, max_frames: int, physics: str
 
 
 def summary(rows_by_seed) -> dict:
-    flat = [r for rs in rows_by_seed for r in rs]
-    n = np.array([r["frames_scored"] for r in flat], float)
-    err = np.array([r["mean_body_error_mm"] for r in flat], float)
-    return {"clip_draws": len(flat),
-            "mean_frames_held": float(np.mean([r["frames_before_failure"] for r in flat])),
-            "held_to_end": float(np.mean([r["success"] for r in flat])),
-            "body_error_by_frames_mm": float(np.sum(n * err) / n.sum())}  # fmt: skip
+    """physics.evaluate's overall figures over every (clip, draw), under this table's names."""
+    o = ev._overall([r for rs in rows_by_seed for r in rs])
+    return {"clip_draws": o["clips"], "mean_frames_held": o["mean_frames_before_failure"],
+            "held_to_end": o["success_rate"], "body_error_by_frames_mm": o["body_error_by_frames_mm"]}  # fmt: skip
 
 
 def paired(a_rows, b_rows) -> dict:

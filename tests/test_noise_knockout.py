@@ -29,14 +29,20 @@ def test_each_variant_switches_off_its_part_and_nothing_else():
     assert _noise("full").to_dict() == full.to_dict()
 
 
+def _row(frames, err=100.0, success=None):
+    """A physics.evaluate per-clip row (summarize's keys) held for ``frames`` at ``err`` mm."""
+    return {"frames_before_failure": frames, "frames_scored": max(frames, 1),
+            "success": frames == 299 if success is None else success, "mean_body_error_mm": err,
+            "root_error_mm": err, "root_aligned_error_mm": err, "foot_sliding_mm": 0.0,
+            "penetration_mm": 0.0, "penetration_freq": 0.0}  # fmt: skip
+
+
 def _rows(frames, err=100.0):
-    return [{"frames_before_failure": f, "frames_scored": max(f, 1), "success": f == 299,
-             "mean_body_error_mm": err} for f in frames]  # fmt: skip
+    return [_row(f, err) for f in frames]
 
 
 def test_summary_weighs_the_error_by_the_frames_scored():
-    rows = [[{"frames_before_failure": 10, "frames_scored": 10, "success": False, "mean_body_error_mm": 200.0},
-             {"frames_before_failure": 299, "frames_scored": 299, "success": True, "mean_body_error_mm": 50.0}]]
+    rows = [[_row(10, 200.0, success=False), _row(299, 50.0, success=True)]]
     s = nk.summary(rows)
     assert s["clip_draws"] == 2 and s["mean_frames_held"] == pytest.approx(154.5) and s["held_to_end"] == 0.5
     assert s["body_error_by_frames_mm"] == pytest.approx((10 * 200 + 299 * 50) / 309)

@@ -219,6 +219,16 @@ def judged_env_config(env_cfg, env_set=()):
         raise ValueError(f"--set: {e}") from None
 
 
+def judged_env(ref: reflib.Reference, env_cfg, spec, physics: str) -> envlib.TrackingEnv:
+    """The env a policy is judged in on ``ref``: ``env_cfg`` (a ``judged_env_config``) with the noise
+    switched per episode (``noise_params[0]``: 0 clean, 1 noisy), no reset noise, on ``physics``."""
+    ecfg = env_cfg.copy_and_resolve_references()
+    ecfg.noise.enabled = True
+    ecfg.init_hinge_noise = 0.0
+    ecfg.physics = physics
+    return envlib.TrackingEnv(ref, ecfg, spec)
+
+
 def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0, log=print,
              pd_only: bool = False, physics: str = "mjx", ground_feet: bool | None = None,
              cut_unsupported: bool | None = None, speed: float = 1.0, env_set: tuple = (),
@@ -278,11 +288,7 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
                "splits": {}}  # fmt: skip
     for split in splits:
         ref, names = judged_reference(cfg, spec, split, speed, max_frames)
-        ecfg = cfg.env.copy_and_resolve_references()
-        ecfg.noise.enabled = True  # switched per episode: noise_params[0] = 0 (clean) or 1
-        ecfg.init_hinge_noise = 0.0
-        ecfg.physics = physics
-        env = envlib.TrackingEnv(ref, ecfg, spec)
+        env = judged_env(ref, cfg.env, spec, physics)
         run = make_rollout(env, policy, int(np.max(np.asarray(ref.clip_len))) - 1, push_cfg)
         for noisy in (False, True):
             t = time.time()
