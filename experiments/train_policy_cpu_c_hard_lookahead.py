@@ -31,8 +31,8 @@ def get_config():
     # recipe with these frames, so this is the same arm on MuJoCo C with the GPU's update geometry
     c = load_config_file(os.path.join(here, "train_policy_cpu_c_hard.py")).unlock()
     c.env.ref_lookahead_extra = (5, 10, 15)
-    # as the GPU arm: weights from the training state's (474.7 M, GPU round 22) own evaluation
-    c.data.hard_clips.eval = "experiments/results/policy_lookahead_474.7M_eval_mujoco_c_speed1.json"
+    # as the GPU arm: weights from the training state's (489.6 M, GPU round 23) own evaluation
+    c.data.hard_clips.eval = "experiments/results/policy_lookahead_489.6M_eval_mujoco_c_speed1.json"
     c.ppo.num_envs = 2048
     c.ppo.batch_size = 512
     c.ppo.num_updates_per_batch = 4

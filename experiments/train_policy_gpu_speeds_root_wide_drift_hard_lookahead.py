@@ -28,9 +28,12 @@ the 2-core CPU had trained from the 425.9 M state
 (`train_policy_cpu_c_hard_lookahead.py`) to 474.7 M, the training state
 since: held-out starts 85.9 -> 95.7 frames (docs/MEASUREMENTS.md, "GPU round
 22"). So `training_state.msgpack` already has the 2,151 inputs and resumes
-without widening, and the hard-clip weights come from the 474.7 M
-checkpoint's own evaluation (`policy_lookahead_474.7M_eval_mujoco_c_speed1.json`:
-18 of the 55 training clips held to the end, weights 1.00-2.79). The configs
+without widening. GPU round 23 (2026-12-25) continued it to 489.6 M beside
+the same with a 0.25-rad pose drift; arm A, this config, is the training
+state since (2 of the 8 held-out clips to the end; "GPU round 23"), so the
+hard-clip weights come from the 489.6 M checkpoint's own evaluation
+(`policy_lookahead_489.6M_eval_mujoco_c_speed1.json`: 20 of the 55 training
+clips held to the end). The configs
 without the lookahead (the hard-clip and hard-frame ones) no longer resume
 the training state unless given `env.ref_lookahead_extra` as here.
 """
@@ -44,6 +47,6 @@ def get_config():
     here = os.path.dirname(os.path.abspath(__file__))
     c = load_config_file(os.path.join(here, "train_policy_gpu_speeds_root_wide_drift_hard.py")).unlock()
     c.env.ref_lookahead_extra = (5, 10, 15)
-    # the weights from the resumed (474.7 M) checkpoint's own evaluation, as every round since 19
-    c.data.hard_clips.eval = "experiments/results/policy_lookahead_474.7M_eval_mujoco_c_speed1.json"
+    # the weights from the resumed (489.6 M) checkpoint's own evaluation, as every round since 19
+    c.data.hard_clips.eval = "experiments/results/policy_lookahead_489.6M_eval_mujoco_c_speed1.json"
     return c.lock()
