@@ -86,7 +86,7 @@ def run_policy(path: str, splits, variants, seeds, max_frames: int, physics: str
 
 def summary(rows_by_seed) -> dict:
     """physics.evaluate's overall figures over every (clip, draw), under this table's names."""
-    o = ev._overall([r for rs in rows_by_seed for r in rs])
+    o = ev.overall([r for rs in rows_by_seed for r in rs])
     return {"clip_draws": o["clips"], "mean_frames_held": o["mean_frames_before_failure"],
             "held_to_end": o["success_rate"], "body_error_by_frames_mm": o["body_error_by_frames_mm"]}  # fmt: skip
 

@@ -28,7 +28,7 @@ def test_summarize_applies_the_half_metre_rule_and_scores_before_the_failure():
     assert rows[0]["penetration_freq"] == 1.0
     assert not rows[1]["success"] and rows[1]["failed_at_frame"] == 6
     np.testing.assert_allclose(rows[1]["mean_body_error_mm"], 10.0, rtol=1e-3)  # the frames before it only
-    o = ev._overall(rows)
+    o = ev.overall(rows)
     assert o["success_rate"] == 0.5 and o["clips"] == 2
     assert [r["frames_before_failure"] for r in rows] == [steps, 6] and o["mean_frames_before_failure"] == 8.5
     # clip 1's 1 cm lift moves every body alike: all of it is the pelvis's, none the pose's

@@ -166,7 +166,7 @@ def summarize(ref: reflib.Reference, pos, sole, frame, names) -> list[dict]:
     return rows
 
 
-def _overall(rows):
+def overall(rows):
     """Means over clips; the ``*_by_frames_mm`` errors weigh each clip by the frames it was scored
     on (those before its failure), so a short clip that drifts off counts for its few frames."""
     if not rows:
@@ -296,7 +296,7 @@ def evaluate(policy_path: str, splits=("train", "heldout"), max_frames: int = 0,
             jax.block_until_ready(out)
             rows = summarize(ref, *out, names)
             key = f"{split}_{'noisy' if noisy else 'clean'}"
-            results["splits"][key] = {"overall": _overall(rows), "clips": rows, "wall_s": time.time() - t}
+            results["splits"][key] = {"overall": overall(rows), "clips": rows, "wall_s": time.time() - t}
             log(f"\n== {key}: {len(rows)} clips, {time.time() - t:.1f} s")
             log(f"{'clip':34s} {'frames':>6s} {'ok':>3s} {'err mm':>8s} {'slide':>7s} {'pen mm':>7s}")
             for r in rows:
